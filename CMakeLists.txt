@@ -1,0 +1,30 @@
+cmake_minimum_required(VERSION 3.25)
+project(chihat VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(CHIHAT_BUILD_TESTS "Build the GoogleTest suite" ${PROJECT_IS_TOP_LEVEL})
+option(CHIHAT_BUILD_BENCH "Build the benchmark programs in bench/" ${PROJECT_IS_TOP_LEVEL})
+option(CHIHAT_WERROR "Treat warnings as errors" OFF)
+option(CHIHAT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(CHIHAT_NATIVE "Tune for the build machine (-march=native)" OFF)
+
+include(cmake/ChihatWarnings.cmake)
+include(cmake/ChihatDependencies.cmake)
+
+add_subdirectory(common)
+add_subdirectory(proto)
+
+if(CHIHAT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CHIHAT_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

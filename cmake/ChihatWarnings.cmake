@@ -1,0 +1,15 @@
+# chihat::warnings: an interface target carrying the project's warning and sanitizer flags.
+add_library(chihat_warnings INTERFACE)
+add_library(chihat::warnings ALIAS chihat_warnings)
+target_compile_options(chihat_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow)
+if(CHIHAT_WERROR)
+  target_compile_options(chihat_warnings INTERFACE -Werror)
+endif()
+if(CHIHAT_SANITIZE)
+  target_compile_options(chihat_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                                   -fno-sanitize-recover=undefined)
+  target_link_options(chihat_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(CHIHAT_NATIVE)
+  target_compile_options(chihat_warnings INTERFACE -march=native)
+endif()

@@ -1,0 +1,17 @@
+# chihat::common — math, mesh and transform core. No sockets, no logging sinks, no globals.
+add_library(chihat_common
+  src/result.cpp
+  src/mesh.cpp
+  src/mesh_io.cpp
+  src/mesh_check.cpp
+  src/divided_difference.cpp
+  src/exact_transform.cpp
+  src/model_frame.cpp
+  src/bands.cpp
+  src/band_codec.cpp
+)
+add_library(chihat::common ALIAS chihat_common)
+target_include_directories(chihat_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(chihat_common PUBLIC TBB::tbb Threads::Threads PRIVATE chihat::warnings)
+
+add_subdirectory(tools)

@@ -1,0 +1,20 @@
+# One test executable per library layer; ctest runs each GoogleTest case as its own test.
+include(GoogleTest)
+
+add_executable(chihat_tests
+  divided_difference_test.cpp
+  exact_transform_test.cpp
+  reference_vectors_test.cpp
+  model_frame_test.cpp
+  mesh_io_test.cpp
+  mesh_check_test.cpp
+  tool_test.cpp
+  openmesh_crosscheck_test.cpp
+)
+target_link_libraries(chihat_tests PRIVATE chihat::common GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
+target_compile_definitions(chihat_tests PRIVATE
+  CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  CHIHAT_TOOL_PATH="$<TARGET_FILE:chihat>")
+add_dependencies(chihat_tests chihat)
+gtest_discover_tests(chihat_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
