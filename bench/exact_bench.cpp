@@ -1,5 +1,8 @@
-// exact_bench: throughput of the exact batch evaluation (triangle·frequency pairs per second)
-// on real meshes, one thread and all threads, at model-frame frequencies of bands 16..64.
+// exact_bench: throughput of the exact evaluators (triangle·frequency pairs per second) on real
+// meshes at model-frame wavenumbers of bands 16, 32, 64, one thread and all threads:
+//   fan     ExactTransform (signed-tetrahedron fan, scalar; the reference, works for subsets)
+//   frame   ExactFrameEngine (surface form, vectorised, per-axis phase tables; closed meshes)
+// plus the largest difference between the two (relative to V/L³).
 //
 // Usage: exact_bench [--meshes DIR] [--seconds S] [MESH ...]
 // Default meshes: knight-1k, bob-11k, armadillo-86k from ../shared/meshes.
@@ -7,11 +10,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "chihat/common/exact_frame_engine.hpp"
 #include "chihat/common/exact_transform.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/model_frame.hpp"
@@ -20,7 +25,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// Random wavenumbers of the shell K-1 <= |k| < K: the frequencies a band of the stream asks for.
+// Random wavenumbers of the shell b <= |k| < b+1: the frequencies a band of the stream asks for.
 std::vector<chihat::Wavenumber> shell(int band, std::size_t count, std::mt19937_64& rng) {
   std::uniform_int_distribution<int> u(-band, band);
   std::vector<chihat::Wavenumber> ks;
@@ -30,6 +35,13 @@ std::vector<chihat::Wavenumber> shell(int band, std::size_t count, std::mt19937_
     if (n2 >= long(band) * band && n2 < long(band + 1) * (band + 1)) ks.push_back(k);
   }
   return ks;
+}
+
+template <class F>
+double seconds_of(F&& f) {
+  const auto t0 = Clock::now();
+  f();
+  return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
 }  // namespace
@@ -42,7 +54,7 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
       std::puts("usage: exact_bench [--meshes DIR] [--seconds S] [MESH.ply ...]\n"
-                "Prints ns per triangle-frequency pair of the exact batch evaluation, 1 thread and all threads.");
+                "Prints ns per triangle-frequency pair of the exact evaluators, 1 thread and all threads.");
       return 0;
     } else if (a == "--meshes" && i + 1 < argc) {
       dir = argv[++i];
@@ -54,9 +66,9 @@ int main(int argc, char** argv) {
   }
   if (names.empty()) names = {"knight-1k.ply", "bob-11k.ply", "armadillo-86k.ply"};
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  std::printf("exact batch evaluation (fan + stable divided differences), %u hardware threads\n", hw);
-  std::printf("%-20s %8s %5s %8s %7s | %12s %12s | %12s %12s | %7s\n", "mesh", "tris", "band", "freqs", "threads",
-              "ns/pair", "Mpairs/s", "ns/pair(all)", "Mpairs/s", "speedup");
+  std::printf("exact evaluators, ns per triangle-frequency pair; %u hardware threads\n", hw);
+  std::printf("%-18s %7s %4s %6s | %9s %9s | %9s %9s | %8s %8s | %9s\n", "mesh", "tris", "band", "freqs",
+              "fan 1t", "fan all", "frame 1t", "frame all", "fan/frm", "table s", "max diff");
   std::mt19937_64 rng(1);
   for (const std::string& name : names) {
     std::filesystem::path path = name;
@@ -67,24 +79,32 @@ int main(int argc, char** argv) {
       return 1;
     }
     auto frame = chihat::ModelFrame::around(solid->report.bbox);
-    const chihat::ExactTransform transform(solid->mesh);
-    const double tris = static_cast<double>(transform.triangle_count());
+    const chihat::ExactTransform fan(solid->mesh);
+    const double tris = static_cast<double>(fan.triangle_count());
+    const double l3 = frame->period() * frame->period() * frame->period();
     for (int band : {16, 32, 64}) {
-      // Enough frequencies for about `seconds` of single-thread work at ~100 ns/pair.
-      const std::size_t count = std::max<std::size_t>(8, static_cast<std::size_t>(seconds * 1e7 / tris));
-      const auto ks = shell(band, count, rng);
-      double ns[2] = {0, 0};
-      for (int pass = 0; pass < 2; ++pass) {
-        const int threads = pass == 0 ? 1 : 0;
-        const auto t0 = Clock::now();
-        const auto c = chihat::fourier_coefficients(transform, *frame, ks, {.threads = threads});
-        const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-        if (c.empty()) return 1;
-        ns[pass] = elapsed * 1e9 / (tris * static_cast<double>(ks.size()));
-      }
-      std::printf("%-20s %8.0f %5d %8zu %7s | %12.1f %12.2f | %12.1f %12.2f | %7.2f\n", name.c_str(), tris, band,
-                  ks.size(), "1/all", ns[0], 1e3 / ns[0], ns[1], 1e3 / ns[1], ns[0] / ns[1]);
+      double table_seconds = 0;
+      std::optional<chihat::ExactFrameEngine> engine;
+      table_seconds = seconds_of([&] { engine.emplace(solid->mesh, *frame, band); });
+      // The fan gets enough frequencies for ~`seconds` at ~150 ns/pair; the frame engine 20x more.
+      const std::size_t fan_count = std::max<std::size_t>(8, static_cast<std::size_t>(seconds * 7e6 / tris));
+      const auto ks = shell(band, fan_count * 20, rng);
+      const std::vector<chihat::Wavenumber> fan_ks(ks.begin(), ks.begin() + static_cast<long>(fan_count));
+      double ns[4];
+      std::vector<std::complex<double>> a, b;
+      ns[0] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 1}); });
+      ns[1] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 0}); });
+      ns[2] = seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); });
+      ns[3] = seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); });
+      for (int i = 0; i < 2; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(fan_ks.size()));
+      for (int i = 2; i < 4; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(ks.size()));
+      double diff = 0;
+      for (std::size_t i = 0; i < fan_ks.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]) * l3);
+      std::printf("%-18s %7.0f %4d %6zu | %9.2f %9.2f | %9.2f %9.2f | %8.1f %8.2f | %9.1e\n", name.c_str(), tris,
+                  band, ks.size(), ns[0], ns[1], ns[2], ns[3], ns[0] / ns[2], table_seconds,
+                  diff / solid->report.volume);
     }
   }
+  std::printf("max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; table s = phase-table build\n");
   return 0;
 }

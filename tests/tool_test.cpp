@@ -12,14 +12,14 @@
 namespace chihat {
 namespace {
 
-struct Run {
+struct ToolRun {
   int status = -1;
   std::string out;
 };
 
-Run run(const std::string& args) {
+ToolRun run_tool(const std::string& args) {
   const std::string command = std::string(CHIHAT_TOOL_PATH) + " " + args + " 2>&1";
-  Run r;
+  ToolRun r;
   FILE* pipe = popen(command.c_str(), "r");
   if (!pipe) return r;
   std::array<char, 4096> buf{};
@@ -34,14 +34,14 @@ std::string cube() { return (test::data_dir() / "reference" / "unit-cube.off").s
 
 TEST(Tool, HelpOnEveryCommand) {
   for (const char* args : {"--help", "info --help", "eval --help"}) {
-    const Run r = run(args);
+    const ToolRun r = run_tool(args);
     EXPECT_EQ(r.status, 0) << args;
     EXPECT_NE(r.out.find("Usage"), std::string::npos) << r.out;
   }
 }
 
 TEST(Tool, EvalPrintsSeventeenDigitsInInputOrder) {
-  const Run r = run("eval " + cube() + " --omega \"0.5 0 0\" --omega \"0 0 0\"");
+  const ToolRun r = run_tool("eval " + cube() + " --omega \"0.5 0 0\" --omega \"0 0 0\"");
   ASSERT_EQ(r.status, 0) << r.out;
   double wx, wy, wz, re, im;
   ASSERT_EQ(std::sscanf(r.out.c_str(), "%lf %lf %lf %lf %lf", &wx, &wy, &wz, &re, &im), 5) << r.out;
@@ -57,37 +57,37 @@ TEST(Tool, EvalReadsAFrequencyFile) {
     std::ofstream f(path);
     f << "# comment\n\n1e-9 0 0\n  0.25 0.5 -1\n";
   }
-  const Run r = run("eval " + cube() + " --omega-file " + path.string());
+  const ToolRun r = run_tool("eval " + cube() + " --omega-file " + path.string());
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 2);
   EXPECT_EQ(r.out.rfind("0.25 0.5 -1 ", 0), r.out.find("0.25 0.5 -1 ", 0));
   std::ofstream(path) << "1 2\n";
-  const Run bad = run("eval " + cube() + " --omega-file " + path.string());
+  const ToolRun bad = run_tool("eval " + cube() + " --omega-file " + path.string());
   EXPECT_EQ(bad.status, 1);
   EXPECT_NE(bad.out.find("line 1"), std::string::npos) << bad.out;
   std::filesystem::remove(path);
 }
 
 TEST(Tool, InfoReportsTheSolid) {
-  const Run r = run("info " + (test::data_dir() / "reference" / "torus-32x16.off").string());
+  const ToolRun r = run_tool("info " + (test::data_dir() / "reference" / "torus-32x16.off").string());
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("triangles   1024"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("genus       1"), std::string::npos) << r.out;
-  const Run j = run("info --json " + cube());
+  const ToolRun j = run_tool("info --json " + cube());
   EXPECT_NE(j.out.find("\"volume\":1,"), std::string::npos) << j.out;
 }
 
 TEST(Tool, InvalidInputGivesOneLineAndExitOne) {
   const auto path = std::filesystem::temp_directory_path() / "chihat_tool_test_open.off";
   std::ofstream(path) << "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n";
-  const Run r = run("info " + path.string());
+  const ToolRun r = run_tool("info " + path.string());
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
   EXPECT_NE(r.out.find(path.filename().string()), std::string::npos) << r.out;
   std::filesystem::remove(path);
-  const Run missing = run("eval /nonexistent/x.off --omega \"0 0 0\"");
+  const ToolRun missing = run_tool("eval /nonexistent/x.off --omega \"0 0 0\"");
   EXPECT_EQ(missing.status, 1);
-  const Run usage = run("eval " + cube() + " --omega \"1 x 2\"");
+  const ToolRun usage = run_tool("eval " + cube() + " --omega \"1 x 2\"");
   EXPECT_EQ(usage.status, 2);
   EXPECT_NE(usage.out.find("'x'"), std::string::npos) << usage.out;
 }

@@ -23,6 +23,7 @@ namespace chihat {
 inline constexpr int kMaxSupportedBand = 512;
 
 // Number of representatives in band b (0 for b < 0), counted exactly in 64-bit integers.
+// O(b²) for any b: bound an untrusted b by kMaxSupportedBand first.
 std::size_t band_size(int b);
 // Number of representatives in bands 0..b (0 for b < 0), i.e. the offset of band b + 1.
 std::size_t cumulative_size(int b);

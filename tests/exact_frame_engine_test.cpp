@@ -1,0 +1,69 @@
+// The vectorised surface-form engine against the fan (ExactTransform) in the model frame.
+#include "chihat/common/exact_frame_engine.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "chihat/common/bands.hpp"
+#include "chihat/common/mesh_check.hpp"
+#include "test_support.hpp"
+
+namespace chihat {
+namespace {
+
+double max_error_over_volume(const TriangleMesh& mesh, int max_band) {
+  auto frame = ModelFrame::around(bounding_box(mesh));
+  EXPECT_TRUE(frame);
+  std::vector<Wavenumber> ks;
+  for (int b = 0; b <= max_band; ++b) {
+    const auto band = band_wavenumbers(b);
+    ks.insert(ks.end(), band.begin(), band.end());
+  }
+  // A few wavenumbers at the table's edge (|k_a| = max_band + 1) and negative components.
+  ks.push_back({-(max_band + 1), 0, 0});
+  ks.push_back({3, -(max_band + 1), -2});
+  const ExactTransform fan(mesh);
+  const auto expected = fourier_coefficients(fan, *frame, ks);
+  const ExactFrameEngine engine(mesh, *frame, max_band);
+  const auto got = engine.coefficients(ks);
+  const double l3 = frame->period() * frame->period() * frame->period();
+  double worst = 0;
+  for (std::size_t i = 0; i < ks.size(); ++i) worst = std::max(worst, std::abs(got[i] - expected[i]) * l3);
+  return worst / fan.volume();
+}
+
+TEST(ExactFrameEngine, MatchesTheFanOnReferenceSolids) {
+  for (const char* name : {"unit-cube.off", "rotated-box.off", "tetrahedron.off", "icosphere2.off",
+                           "torus-32x16.off", "polycube-t.off", "knight-1k.ply", "plate-holes-1k.ply"}) {
+    auto solid = load_solid(test::data_dir() / "reference" / name);
+    ASSERT_TRUE(solid) << solid.error().message;
+    const double e = max_error_over_volume(solid->mesh, 10);
+    std::printf("[ frame engine ] %-20s bands 0..10: max |c - c_fan|·L³/V = %.2e\n", name, e);
+    EXPECT_LT(e, 1e-13) << name;
+  }
+}
+
+TEST(ExactFrameEngine, AxisAlignedBoxesAtEveryGridFrequency) {
+  // Every axis and grid frequency of an axis-aligned box is a "singular" configuration.
+  for (const TriangleMesh& m : {test::make_box({0, 0, 0}, {1, 1, 1}), test::make_box({-3, 2, 5}, {4, 2.5, 5.25}),
+                                 test::subdivide4(test::make_box({0, 0, 0}, {1, 2, 3}))}) {
+    EXPECT_LT(max_error_over_volume(m, 12), 1e-13);
+  }
+}
+
+TEST(ExactFrameEngine, ThreadsGiveTheSameValues) {
+  const TriangleMesh m = test::subdivide4(test::make_box({0, 0, 0}, {1, 2, 3}));
+  auto frame = ModelFrame::around(bounding_box(m));
+  ASSERT_TRUE(frame);
+  const ExactFrameEngine engine(m, *frame, 6);
+  const auto ks = band_wavenumbers(6);
+  const auto one = engine.coefficients(ks, {.threads = 1});
+  const auto all = engine.coefficients(ks, {.threads = 0});
+  for (std::size_t i = 0; i < ks.size(); ++i) EXPECT_EQ(one[i], all[i]);
+  const std::vector<Wavenumber> beyond = {{8, 0, 0}};
+  EXPECT_THROW((void)engine.coefficients(beyond), std::out_of_range);
+}
+
+}  // namespace
+}  // namespace chihat
