@@ -7,6 +7,7 @@ add_library(chihat_common
   src/divided_difference.cpp
   src/exact_transform.cpp
   src/model_frame.cpp
+  src/exact_frame_engine.cpp
   src/bands.cpp
   src/band_codec.cpp
 )

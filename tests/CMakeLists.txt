@@ -10,8 +10,11 @@ add_executable(chihat_tests
   mesh_check_test.cpp
   tool_test.cpp
   openmesh_crosscheck_test.cpp
+  exact_frame_engine_test.cpp
+  bands_test.cpp
+  proto_test.cpp
 )
-target_link_libraries(chihat_tests PRIVATE chihat::common GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
+target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
 target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"

@@ -1,0 +1,8 @@
+# Benchmark programs: each prints a table with its baseline measured in the same run.
+add_executable(exact_bench exact_bench.cpp)
+target_link_libraries(exact_bench PRIVATE chihat::common chihat::warnings)
+target_compile_definitions(exact_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(band_bytes band_bytes.cpp)
+target_link_libraries(band_bytes PRIVATE chihat::common chihat::warnings)
+target_compile_definitions(band_bytes PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
