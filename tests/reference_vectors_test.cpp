@@ -40,8 +40,8 @@ TEST_P(ReferenceVectors, WithinOneEMinus13OfTheVolume) {
 INSTANTIATE_TEST_SUITE_P(All, ReferenceVectors,
                          ::testing::Values("unit-cube", "rotated-box", "tetrahedron", "icosphere2", "torus-32x16",
                                            "polycube-t", "knight-1k", "plate-holes-1k", "spot-6k"),
-                         [](const auto& info) {
-                           std::string name = info.param;
+                         [](const auto& param_info) {
+                           std::string name = param_info.param;
                            for (char& c : name) if (c == '-') c = '_';
                            return name;
                          });

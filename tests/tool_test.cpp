@@ -60,7 +60,8 @@ TEST(Tool, EvalReadsAFrequencyFile) {
   const ToolRun r = run_tool("eval " + cube() + " --omega-file " + path.string());
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 2);
-  EXPECT_EQ(r.out.rfind("0.25 0.5 -1 ", 0), r.out.find("0.25 0.5 -1 ", 0));
+  EXPECT_EQ(r.out.find("1.0000000000000001e-09 0 0 "), 0u) << r.out;
+  EXPECT_EQ(r.out.find("0.25 0.5 -1 "), r.out.find('\n') + 1) << r.out;
   std::ofstream(path) << "1 2\n";
   const ToolRun bad = run_tool("eval " + cube() + " --omega-file " + path.string());
   EXPECT_EQ(bad.status, 1);

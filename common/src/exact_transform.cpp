@@ -134,8 +134,8 @@ std::complex<double> ExactTransform::evaluate_relative(Vec3 w, Scratch& scratch)
     re += six_volumes_[t] * g.real();
     im += six_volumes_[t] * g.imag();
   }
-  // F = -i Σ 6V g.
-  return {im, -re};
+  // F = -i Σ 6V g; adding +0.0 turns a -0 (w = 0 gives re = +0) into +0 for printing.
+  return {im + 0.0, -re + 0.0};
 }
 
 std::complex<double> ExactTransform::operator()(Vec3 w, bool relative_to_apex) const {

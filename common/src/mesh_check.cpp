@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <numeric>
 #include <string>
@@ -68,7 +69,12 @@ std::string number(double value) {
   return ec == std::errc() ? std::string(buffer, end) : std::string("?");
 }
 
-std::string edge_text(std::uint32_t u, std::uint32_t v) { return "(" + str(u) + ", " + str(v) + ")"; }
+// snprintf rather than operator+: GCC 12 -O3 reports a false -Wrestrict on short concatenations.
+std::string edge_text(std::uint32_t u, std::uint32_t v) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "(%u, %u)", static_cast<unsigned>(u), static_cast<unsigned>(v));
+  return buffer;
+}
 
 std::string plural(std::uint64_t n, const char* one, const char* many) {
   return str(n) + " " + (n == 1 ? one : many);
