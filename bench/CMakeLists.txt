@@ -6,3 +6,7 @@ target_compile_definitions(exact_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOUR
 add_executable(band_bytes band_bytes.cpp)
 target_link_libraries(band_bytes PRIVATE chihat::common chihat::warnings)
 target_compile_definitions(band_bytes PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(cache_bench cache_bench.cpp)
+target_link_libraries(cache_bench PRIVATE chihat::common chihat::warnings)
+target_compile_definitions(cache_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

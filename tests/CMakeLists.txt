@@ -13,6 +13,9 @@ add_executable(chihat_tests
   exact_frame_engine_test.cpp
   bands_test.cpp
   proto_test.cpp
+  selection_test.cpp
+  coefficient_cache_test.cpp
+  mesh_edit_test.cpp
 )
 target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
 target_compile_definitions(chihat_tests PRIVATE
