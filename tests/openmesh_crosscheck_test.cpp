@@ -1,5 +1,9 @@
 // Cross-check of chihat's PLY reader against OpenMesh's on float32 files, where OpenMesh's
 // float32 points are exact: both must give the same vertices and triangles.
+// OpenMesh 9's property containers trip GCC 12's -Wmaybe-uninitialized at -O2 with sanitizers
+// (inside OpenMesh's own templates, instantiated here); not ours to fix.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include <gtest/gtest.h>
 
 #include <OpenMesh/Core/IO/MeshIO.hh>
