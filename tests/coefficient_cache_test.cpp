@@ -15,6 +15,8 @@
 
 #include "chihat/common/bands.hpp"
 #include "chihat/common/content_hash.hpp"
+#include "chihat/common/exact_frame_engine.hpp"
+#include "chihat/common/mesh_check.hpp"
 #include "test_support.hpp"
 
 namespace chihat {
@@ -74,11 +76,17 @@ TEST(CoefficientCache, ValuesAreTheFourierCoefficientsOfTheSelection) {
     const auto ks = band_wavenumbers(b);
     std::vector<std::uint32_t> all(mesh->triangles.size());
     std::iota(all.begin(), all.end(), 0u);
-    const auto expected = fourier_coefficients(ExactTransform(*mesh, all, whole.frame.centre()), whole.frame, ks);
+    // A whole model goes through the vectorised frame engine (bit for bit), which agrees with
+    // the fan to rounding; a selection through the fan of its triangles.
+    const auto expected = ExactFrameEngine(*mesh, whole.frame, b).coefficients(ks);
+    const auto fan = fourier_coefficients(ExactTransform(*mesh, all, whole.frame.centre()), whole.frame, ks);
     auto got = cache.band(whole, b);
     ASSERT_TRUE(got);
     EXPECT_EQ((*got)->band, b);
-    EXPECT_EQ((*got)->values, expected);  // bit for bit
+    EXPECT_EQ((*got)->values, expected);
+    const double l = whole.frame.period();
+    const double scale = signed_volume(*mesh) / (l * l * l);
+    for (std::size_t i = 0; i < ks.size(); ++i) EXPECT_LT(std::abs((*got)->values[i] - fan[i]), 1e-13 * scale);
     const auto expected_part =
         fourier_coefficients(ExactTransform(*mesh, *part.triangles, part.frame.centre()), part.frame, ks);
     auto got_part = cache.band(part, b);
