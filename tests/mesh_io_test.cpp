@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "chihat/common/exact_transform.hpp"
 #include "chihat/common/mesh.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_io.hpp"
@@ -245,6 +246,30 @@ TEST(MeshIoFormats, SameSolidFromEveryDoubleFormat) {
     auto sniffed = parse_mesh(bytes, MeshFormat::kUnknown, name);
     ASSERT_TRUE(sniffed.ok()) << sniffed.error().message;
     expect_identical(box, *sniffed, name + " (sniffed)");
+  }
+}
+
+TEST(MeshIoFormats, SameSolidFromEveryFormatGivesTheSameTransform) {
+  // The concave polycube has integer coordinates, exact in every format (STL's float too).
+  const TriangleMesh solid = must_read(data_file("polycube-t.off"));
+  TempDir dir;
+  const std::pair<std::string, std::string> files[] = {
+      {"p.obj", to_obj(solid)},          {"p.off", to_off(solid)},
+      {"p-ascii.ply", to_ply_ascii(solid)}, {"p-le.ply", to_ply_binary(solid, false)},
+      {"p-be.ply", to_ply_binary(solid, true)}, {"p-ascii.stl", to_stl_ascii(solid)},
+      {"p-binary.stl", to_stl_binary(solid)},
+  };
+  const std::vector<Vec3> w = {{0, 0, 0}, {0.5, 0, 0}, {0, 1, 0}, {0.25, -0.75, 1.5}, {1e-9, 2e-9, 0}, {3.1, 2.7, -1.3}};
+  const auto expected = ExactTransform(make_solid(solid, "reference")->mesh).evaluate(w);
+  for (const auto& [name, bytes] : files) {
+    write_file(dir / name, bytes);
+    auto loaded = load_solid(dir / name);
+    ASSERT_TRUE(loaded.ok()) << name << ": " << loaded.error().message;
+    const auto got = ExactTransform(loaded->mesh).evaluate(w);
+    for (std::size_t i = 0; i < w.size(); ++i) {
+      // STL merges vertices in its own order: the same solid up to summation order.
+      EXPECT_LT(std::abs(got[i] - expected[i]), 1e-15 * loaded->report.volume) << name << " w #" << i;
+    }
   }
 }
 
