@@ -10,3 +10,15 @@ target_compile_definitions(band_bytes PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURC
 add_executable(cache_bench cache_bench.cpp)
 target_link_libraries(cache_bench PRIVATE chihat::common chihat::warnings)
 target_compile_definitions(cache_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(recon_bench recon_bench.cpp)
+target_link_libraries(recon_bench PRIVATE chihat::common chihat::warnings)
+target_compile_definitions(recon_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The figures of docs/reconstruction.md (docs/make_figures.sh); needs zlib for PNG.
+find_package(ZLIB)
+if(ZLIB_FOUND)
+  add_executable(lod_figures lod_figures.cpp)
+  target_link_libraries(lod_figures PRIVATE chihat::common ZLIB::ZLIB chihat::warnings)
+  target_compile_definitions(lod_figures PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

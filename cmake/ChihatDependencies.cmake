@@ -8,3 +8,9 @@ find_package(Boost 1.81 REQUIRED)
 if(CHIHAT_BUILD_TESTS)
   find_package(GTest REQUIRED)
 endif()
+# FFTW 3 (libfftw3-dev): the inverse FFT of the reconstruction and the NUFFT of the full-spectrum
+# engine. Debian ships pkg-config files for the serial library only; the threads library (the
+# thread-safe planner) sits beside it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
+find_library(FFTW3_THREADS_LIBRARY NAMES fftw3_threads HINTS ${FFTW3_LIBRARY_DIRS} REQUIRED)

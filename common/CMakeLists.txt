@@ -14,9 +14,18 @@ add_library(chihat_common
   src/selection.cpp
   src/coefficient_cache.cpp
   src/mesh_edit.cpp
+  src/reconstruction.cpp
+  src/isosurface.cpp
+  src/mesh_distance.cpp
+  src/band_file.cpp
+  src/transfer.cpp
 )
 add_library(chihat::common ALIAS chihat_common)
 target_include_directories(chihat_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(chihat_common PUBLIC TBB::tbb Threads::Threads PRIVATE Boost::headers chihat::warnings)
+
+# FFTW is an implementation detail (inverse FFT of the reconstruction, NUFFT of the spectrum
+# engine); linked PRIVATE, which CMake still propagates to consumers of the static library.
+target_link_libraries(chihat_common PRIVATE ${FFTW3_THREADS_LIBRARY} PkgConfig::FFTW3)
 
 add_subdirectory(tools)

@@ -16,6 +16,11 @@ add_executable(chihat_tests
   selection_test.cpp
   coefficient_cache_test.cpp
   mesh_edit_test.cpp
+  reconstruction_test.cpp
+  mesh_distance_test.cpp
+  band_file_test.cpp
+  transfer_test.cpp
+  recon_tool_test.cpp
 )
 target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
 target_compile_definitions(chihat_tests PRIVATE

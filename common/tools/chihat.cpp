@@ -1,4 +1,5 @@
-// chihat: the command-line tool of the transform core (info, eval).
+// chihat: the command-line tool of the transform core (info, eval; bands, reconstruct, filter,
+// transfer in recon_commands.cpp).
 #include <CLI/CLI.hpp>
 
 #include <charconv>
@@ -15,6 +16,7 @@
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_io.hpp"
 #include "chihat/common/result.hpp"
+#include "recon_commands.hpp"
 
 namespace {
 
@@ -181,6 +183,7 @@ int main(int argc, char** argv) {
   eval->add_option("--omega-file", omega_file,
                    "File of 'wx wy wz' lines ('-' for stdin); blank lines and '#' lines are skipped");
   eval->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  const auto recon = chihat::tool::add_recon_commands(app);
 
   try {
     app.parse(argc, argv);
@@ -189,5 +192,6 @@ int main(int argc, char** argv) {
   }
   if (*info) return run_info(info_path, info_json);
   if (*eval) return run_eval(eval_path, omegas, omega_file, threads);
+  if (const int rc = chihat::tool::run_recon_commands(*recon); rc >= 0) return rc;
   return kExitUsage;
 }
