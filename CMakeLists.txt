@@ -20,6 +20,7 @@ include(cmake/ChihatDependencies.cmake)
 
 add_subdirectory(common)
 add_subdirectory(proto)
+add_subdirectory(server)
 
 if(CHIHAT_BUILD_TESTS)
   enable_testing()

@@ -22,3 +22,19 @@ if(ZLIB_FOUND)
   target_link_libraries(lod_figures PRIVATE chihat::common ZLIB::ZLIB chihat::warnings)
   target_compile_definitions(lod_figures PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+# Concurrent WebSocket streams against chihat-server on loopback (docs/server.md).
+
+if(TARGET chihat-server)
+
+  add_executable(load_gen load_gen.cpp)
+
+  target_link_libraries(load_gen PRIVATE chihat::proto Boost::headers Threads::Threads chihat::warnings)
+
+  target_compile_definitions(load_gen PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+
+                                              CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+
+  add_dependencies(load_gen chihat-server)
+
+endif()

@@ -5,6 +5,9 @@ find_package(OpenMesh REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 # Header-only: SHA-1 for content hashes and cache checksums (boost/uuid/detail/sha1.hpp).
 find_package(Boost 1.81 REQUIRED)
+# The server: logging and JSON (config, HTTP bodies).
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
 if(CHIHAT_BUILD_TESTS)
   find_package(GTest REQUIRED)
 endif()

@@ -29,3 +29,7 @@ target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TOOL_PATH="$<TARGET_FILE:chihat>")
 add_dependencies(chihat_tests chihat)
 gtest_discover_tests(chihat_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+if(TARGET chihat_server_core)
+  add_subdirectory(server)
+endif()

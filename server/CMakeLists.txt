@@ -1,0 +1,35 @@
+# chihat-server: the streaming daemon.
+#   chihat::server_core  pure request handling (catalog, routing, limits, metrics); no sockets
+#   chihat::server_net   Beast listener and sessions, shutdown; the only layer with sockets
+#   chihat-server        the executable (flags, config file, logging)
+# Beast is header-only and slow to compile: it is included by as few translation units as
+# possible (core/http_api.cpp for the message types, the three net/*.cpp for the sessions).
+add_library(chihat_server_core STATIC
+  core/catalog.cpp
+  core/compute_pool.cpp
+  core/rate_limiter.cpp
+  core/metrics.cpp
+  core/wire.cpp
+  core/band_formats.cpp
+  core/service.cpp
+  core/http_api.cpp
+)
+add_library(chihat::server_core ALIAS chihat_server_core)
+target_include_directories(chihat_server_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(chihat_server_core
+  PUBLIC chihat::common chihat::proto Boost::headers TBB::tbb Threads::Threads
+  PRIVATE nlohmann_json::nlohmann_json chihat::warnings)
+
+add_library(chihat_server_net STATIC
+  net/server.cpp
+  net/http_session.cpp
+  net/websocket_session.cpp
+)
+add_library(chihat::server_net ALIAS chihat_server_net)
+target_link_libraries(chihat_server_net PUBLIC chihat::server_core PRIVATE spdlog::spdlog chihat::warnings)
+
+add_executable(chihat-server main.cpp)
+target_link_libraries(chihat-server PRIVATE chihat::server_net spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json
+                                            chihat::warnings)
+target_compile_definitions(chihat-server PRIVATE CHIHAT_VERSION="${PROJECT_VERSION}")
+install(TARGETS chihat-server RUNTIME DESTINATION bin)

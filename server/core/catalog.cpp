@@ -1,0 +1,146 @@
+#include "core/catalog.hpp"
+
+#include <algorithm>
+#include <system_error>
+#include <utility>
+
+#include "chihat/common/content_hash.hpp"
+#include "chihat/common/mesh_io.hpp"
+#include "core/limits.hpp"
+
+namespace chihat::server {
+
+bool is_valid_model_id(std::string_view id) {
+  if (id.empty() || id.size() > static_cast<std::size_t>(kMaxModelIdLength)) return false;
+  return std::all_of(id.begin(), id.end(), [](char c) {
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
+  });
+}
+
+BandAvailability::BandAvailability(int max_band) : ready_(static_cast<std::size_t>(std::max(max_band, 0) + 1)) {}
+
+void BandAvailability::mark(int band) {
+  std::lock_guard lock(mutex_);
+  if (band < 0 || static_cast<std::size_t>(band) >= ready_.size()) return;
+  ready_[static_cast<std::size_t>(band)] = true;
+  while (static_cast<std::size_t>(available_) < ready_.size() && ready_[static_cast<std::size_t>(available_)]) {
+    ++available_;
+  }
+}
+
+int BandAvailability::available() const {
+  std::lock_guard lock(mutex_);
+  return available_;
+}
+
+ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const TriangleMesh> mesh,
+                    const ModelStats& stats, const ModelFrame& frame, CoefficientCache& cache, int max_band) {
+  // The source is built by hand rather than with make_model_source: the content hash is
+  // computed once here and every selection source later reuses it instead of hashing again.
+  ModelSource source{mesh, content_hash(*mesh), frame, nullptr, "all"};
+  auto model = std::make_shared<Model>(Model{std::move(id), std::move(name), std::move(mesh), stats, std::move(source),
+                                             std::make_shared<BandAvailability>(max_band)});
+  // Bands left on disk by an earlier run (or stored by an edit) count as available. The probe
+  // stops at the first gap: availability means a prefix.
+  const ModelKey key = model_key(model->source);
+  for (int b = 0; b <= max_band; ++b) {
+    if (!cache.find(key, b)) break;
+    model->availability->mark(b);
+  }
+  return model;
+}
+
+Result<ModelPtr> make_model(std::string id, std::string name, SolidMesh solid, CoefficientCache& cache,
+                            int max_band) {
+  const ModelStats stats{solid.report.triangles, solid.report.vertices, solid.report.volume, solid.report.bbox};
+  auto frame = ModelFrame::around(solid.report.bbox);
+  if (!frame) return frame.error();
+  auto mesh = std::make_shared<const TriangleMesh>(std::move(solid.mesh));
+  return make_model(std::move(id), std::move(name), std::move(mesh), stats, *frame, cache, max_band);
+}
+
+ModelPtr ModelCatalog::find(std::string_view id) const {
+  std::lock_guard lock(mutex_);
+  auto it = models_.find(id);
+  return it == models_.end() ? nullptr : it->second;
+}
+
+std::vector<ModelPtr> ModelCatalog::list() const {
+  std::lock_guard lock(mutex_);
+  std::vector<ModelPtr> out;
+  out.reserve(models_.size());
+  for (const auto& [id, model] : models_) out.push_back(model);
+  return out;
+}
+
+std::size_t ModelCatalog::size() const {
+  std::lock_guard lock(mutex_);
+  return models_.size();
+}
+
+bool ModelCatalog::put(ModelPtr model) {
+  std::lock_guard lock(mutex_);
+  const std::string id = model->id;
+  return models_.insert_or_assign(id, std::move(model)).second;
+}
+
+bool ModelCatalog::replace_if_current(const ModelPtr& expected, ModelPtr replacement) {
+  std::lock_guard lock(mutex_);
+  auto it = models_.find(expected->id);
+  if (it == models_.end() || it->second != expected) return false;
+  it->second = std::move(replacement);
+  return true;
+}
+
+bool ModelCatalog::erase(std::string_view id) {
+  std::lock_guard lock(mutex_);
+  auto it = models_.find(id);
+  if (it == models_.end()) return false;
+  models_.erase(it);
+  return true;
+}
+
+DirectoryLoad load_model_directory(const std::filesystem::path& directory, const MeshLimits& limits,
+                                   CoefficientCache& cache, int max_band) {
+  DirectoryLoad out;
+  std::error_code ec;
+  std::vector<std::filesystem::path> files;
+  for (std::filesystem::directory_iterator it(directory, ec), end; !ec && it != end; it.increment(ec)) {
+    std::error_code type_ec;
+    if (!it->is_regular_file(type_ec)) continue;
+    if (format_from_extension(it->path()) == MeshFormat::kUnknown) continue;
+    files.push_back(it->path());
+  }
+  if (ec) {
+    out.skipped.push_back({directory, "cannot list directory: " + ec.message()});
+    return out;
+  }
+  std::sort(files.begin(), files.end());
+  std::map<std::string, std::filesystem::path> seen;
+  for (const auto& path : files) {
+    const std::string id = path.stem().string();
+    if (!is_valid_model_id(id)) {
+      out.skipped.push_back({path, "file stem is not a valid model id ([A-Za-z0-9_-]{1,64})"});
+      continue;
+    }
+    if (auto it = seen.find(id); it != seen.end()) {
+      out.skipped.push_back({path, "model id '" + id + "' already taken by " + it->second.filename().string()});
+      continue;
+    }
+    auto solid = load_solid(path, limits);
+    if (!solid) {
+      out.skipped.push_back({path, solid.error().message});
+      continue;
+    }
+    auto model = make_model(id, path.filename().string(), std::move(*solid), cache, max_band);
+    if (!model) {
+      out.skipped.push_back({path, model.error().message});
+      continue;
+    }
+    seen.emplace(id, path);
+    out.models.push_back(std::move(*model));
+  }
+  return out;
+}
+
+}  // namespace chihat::server

@@ -1,0 +1,106 @@
+#pragma once
+// The model catalog: the solids this server streams, by id.
+//
+// A Model is immutable once built (mesh, report, frame, whole-model cache source) apart from its
+// band availability counter; the catalog hands out shared_ptr<const Model>, so a stream keeps
+// serving the content it started with while an upload replaces or deletes the id.
+//
+// Model ids are [A-Za-z0-9_-]{1,64}: they appear in URLs, file names and log lines unescaped.
+// Thread safety: ModelCatalog and BandAvailability are safe to use from any thread.
+// Complexity: lookups O(log n); list O(n); make_model O(V + T) (content hash) plus the
+// availability probe (at most max_band + 1 cache look-ups).
+
+#include <cstddef>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "chihat/common/coefficient_cache.hpp"
+#include "chihat/common/mesh.hpp"
+#include "chihat/common/mesh_check.hpp"
+#include "chihat/common/model_frame.hpp"
+#include "chihat/common/result.hpp"
+
+namespace chihat::server {
+
+// True for [A-Za-z0-9_-]{1,64}.
+bool is_valid_model_id(std::string_view id);
+
+// Which bands of a whole model are known to be in the cache: bands 0..available()-1 are.
+// Updated as bands are obtained (in any order); monotone.
+class BandAvailability {
+ public:
+  explicit BandAvailability(int max_band);
+  void mark(int band);
+  int available() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<bool> ready_;
+  int available_ = 0;
+};
+
+struct ModelStats {
+  std::size_t triangles = 0;
+  std::size_t vertices = 0;
+  double volume = 0;
+  BoundingBox bbox{};
+};
+
+struct Model {
+  std::string id;
+  std::string name;  // display name: the file name, or the upload's ?name=
+  std::shared_ptr<const TriangleMesh> mesh;
+  ModelStats stats;
+  ModelSource source;  // the whole model: content hash, frame, selection "all"
+  std::shared_ptr<BandAvailability> availability;
+};
+
+using ModelPtr = std::shared_ptr<const Model>;
+
+// Builds a model around a validated mesh: frame around its bounding box (or `frame` when given:
+// an edit keeps its model's frame), content hash, and the availability probed in `cache`.
+ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const TriangleMesh> mesh,
+                    const ModelStats& stats, const ModelFrame& frame, CoefficientCache& cache, int max_band);
+Result<ModelPtr> make_model(std::string id, std::string name, SolidMesh solid, CoefficientCache& cache,
+                            int max_band);
+
+class ModelCatalog {
+ public:
+  ModelPtr find(std::string_view id) const;
+  std::vector<ModelPtr> list() const;  // sorted by id
+  std::size_t size() const;
+  // Inserts or replaces; true when the id was new.
+  bool put(ModelPtr model);
+  // Replaces the model only if the id still maps to `expected` (an edit built from it); false
+  // when another write came first.
+  bool replace_if_current(const ModelPtr& expected, ModelPtr replacement);
+  bool erase(std::string_view id);
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<std::string, ModelPtr, std::less<>> models_;
+};
+
+struct SkippedFile {
+  std::filesystem::path path;
+  std::string reason;
+};
+
+struct DirectoryLoad {
+  std::vector<ModelPtr> models;
+  std::vector<SkippedFile> skipped;
+};
+
+// Every regular file of `directory` (not recursive) with a mesh extension (.obj .off .ply .stl)
+// that reads and validates as a solid within `limits` becomes a model; id = file stem. Files
+// with an invalid or duplicate stem, unreadable or invalid content are skipped with the reason.
+// Files are visited in name order, so which duplicate wins is deterministic.
+DirectoryLoad load_model_directory(const std::filesystem::path& directory, const MeshLimits& limits,
+                                   CoefficientCache& cache, int max_band);
+
+}  // namespace chihat::server

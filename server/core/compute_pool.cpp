@@ -1,0 +1,94 @@
+#include "core/compute_pool.hpp"
+
+#include <algorithm>
+#include <utility>
+
+#include <tbb/global_control.h>
+
+namespace chihat::server {
+
+struct ComputePool::Parallelism {
+  explicit Parallelism(int threads)
+      : control(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads)) {}
+  tbb::global_control control;
+};
+
+ComputePool::ComputePool(int workers)
+    : workers_(std::max(workers, 1)), parallelism_(std::make_unique<Parallelism>(workers_)) {
+  live_threads_ = workers_;
+  threads_.reserve(static_cast<std::size_t>(workers_));
+  for (int i = 0; i < workers_; ++i) threads_.emplace_back([this] { work(); });
+}
+
+ComputePool::~ComputePool() {
+  stop();
+  for (auto& t : threads_) {
+    if (t.joinable()) t.join();
+  }
+}
+
+bool ComputePool::submit(std::function<void()> job) {
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_) return false;
+    queue_.push_back(std::move(job));
+  }
+  wake_.notify_one();
+  return true;
+}
+
+void ComputePool::stop() {
+  std::deque<std::function<void()>> dropped;
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+    dropped.swap(queue_);
+  }
+  wake_.notify_all();
+  // `dropped` dies here, outside the lock: the captured sessions may run destructors that
+  // touch other locks.
+}
+
+bool ComputePool::join_for(std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mutex_);
+  const bool all_exited = exited_.wait_for(lock, timeout, [this] { return live_threads_ == 0; });
+  lock.unlock();
+  if (!all_exited) return false;
+  for (auto& t : threads_) {
+    if (t.joinable()) t.join();
+  }
+  return true;
+}
+
+std::size_t ComputePool::queued() const {
+  std::lock_guard lock(mutex_);
+  return queue_.size();
+}
+
+void ComputePool::work() {
+  for (;;) {
+    std::function<void()> job;
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+      if (stopping_) break;
+      job = std::move(queue_.front());
+      queue_.pop_front();
+      ++running_;
+    }
+    try {
+      job();
+    } catch (...) {
+      // A job is documented not to throw; one that does (out of memory) must not take the
+      // worker thread down with it.
+      ++failed_jobs_;
+    }
+    job = nullptr;
+    --running_;
+  }
+  std::lock_guard lock(mutex_);
+  --live_threads_;
+  exited_.notify_all();
+}
+
+}  // namespace chihat::server

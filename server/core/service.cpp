@@ -1,0 +1,190 @@
+#include "core/service.hpp"
+
+#include <cstdio>
+#include <thread>
+#include <utility>
+
+#include "chihat/common/bands.hpp"
+
+namespace chihat::server {
+
+std::string check_limits(const ServerLimits& limits) {
+  if (limits.max_band < 0 || limits.max_band > kMaxSupportedBand) {
+    return "max_band " + std::to_string(limits.max_band) + " outside 0.." + std::to_string(kMaxSupportedBand);
+  }
+  if (limits.max_bands_per_http_request < 1) return "max_bands_per_http_request must be at least 1";
+  if (limits.max_values_per_http_request < 1) return "max_values_per_http_request must be at least 1";
+  if (limits.max_triangles_per_model < 1) return "max_triangles_per_model must be at least 1";
+  if (limits.max_streams_per_connection < 1 || limits.max_streams < 1) return "stream limits must be at least 1";
+  if (limits.max_connections < 1) return "max_connections must be at least 1";
+  if (limits.max_client_message_bytes < 64) return "max_client_message_bytes must be at least 64";
+  if (limits.send_queue_bytes < 1024) return "send_queue_bytes must be at least 1024";
+  if (!(limits.requests_per_second >= 0) || !(limits.request_burst >= 1)) {
+    return "requests_per_second must be >= 0 and request_burst >= 1";
+  }
+  return {};
+}
+
+namespace {
+
+int resolve_workers(int workers) {
+  if (workers > 0) return workers;
+  const unsigned hw = std::thread::hardware_concurrency();
+  return hw == 0 ? 1 : static_cast<int>(hw);
+}
+
+}  // namespace
+
+CacheOptions Service::cache_options(CacheOptions cache) {
+  if (!cache.diagnostics && log_) {
+    cache.diagnostics = [log = log_](std::string_view line) { log(LogLevel::kWarn, "cache: " + std::string(line)); };
+  }
+  auto chained = std::move(cache.on_compute);
+  cache.on_compute = [this, chained = std::move(chained)](const ModelKey& key, int b) {
+    on_compute(b);
+    if (chained) chained(key, b);
+  };
+  // 0: oneTBB's shared pool, which ComputePool caps at --workers threads.
+  cache.eval.threads = 0;
+  return cache;
+}
+
+Service::Service(ServiceOptions options, LogSink log)
+    : options_(std::move(options)),
+      log_(std::move(log)),
+      started_(std::chrono::steady_clock::now()),
+      rate_limiter_(options_.limits.requests_per_second, options_.limits.request_burst),
+      cache_(std::make_unique<CoefficientCache>(cache_options(options_.cache))),
+      pool_(resolve_workers(options_.workers)) {}
+
+Service::~Service() {
+  pool_.stop();
+}
+
+namespace {
+
+// What Service::band is computing on this thread, for the cache's on_compute hook (called on
+// the same thread, just before a miss is computed): the hook names the work in the log.
+struct ComputeContext {
+  const Model* model = nullptr;
+  std::size_t triangles = 0;
+  double estimate_seconds = 0;
+  bool long_work = false;
+};
+thread_local const ComputeContext* current_compute = nullptr;
+
+}  // namespace
+
+void Service::on_compute(int b) const {
+  const ComputeContext* context = current_compute;
+  if (!context || !context->long_work) return;
+  char line[256];
+  std::snprintf(line, sizeof line, "model %s band %d: computing %zu coefficients over %zu triangles (~%.1f s)",
+                context->model->id.c_str(), b, band_size(b), context->triangles, context->estimate_seconds);
+  log(LogLevel::kInfo, line);
+}
+
+Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int b) {
+  ComputeContext context;
+  context.model = &model;
+  context.triangles = source.triangles ? source.triangles->size() : model.stats.triangles;
+  context.estimate_seconds = static_cast<double>(context.triangles) * static_cast<double>(band_size(b)) *
+                             (source.triangles ? kSecondsPerTriangleCoefficientFan : kSecondsPerTriangleCoefficient) /
+                             pool_.workers();
+  context.long_work = context.estimate_seconds * 1000 >= static_cast<double>(kLongComputation.count());
+  const auto start = std::chrono::steady_clock::now();
+  BandOrigin origin = BandOrigin::kMemory;
+  Result<BandPtr> result = [&]() -> Result<BandPtr> {
+    struct Scope {
+      explicit Scope(const ComputeContext* c) { current_compute = c; }
+      ~Scope() { current_compute = nullptr; }
+    } scope(&context);
+    try {
+      return cache_->band(source, b, &origin);
+    } catch (const std::exception& e) {
+      return make_error(ErrorCode::kInternal, std::string("band computation failed: ") + e.what());
+    }
+  }();
+  const auto elapsed = std::chrono::steady_clock::now() - start;
+  if (!result) return result;
+  if (origin == BandOrigin::kComputed) {
+    metrics_.bands_computed.fetch_add(1);
+    metrics_.compute_nanoseconds.fetch_add(
+        static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(elapsed).count()));
+    char line[256];
+    std::snprintf(line, sizeof line, "model %s%s band %d: computed %zu coefficients in %.3f s", model.id.c_str(),
+                  source.triangles ? " (selection)" : "", b, band_size(b),
+                  std::chrono::duration<double>(elapsed).count());
+    log(context.long_work ? LogLevel::kInfo : LogLevel::kDebug, line);
+  }
+  // Availability is about the model's current content: a source of a replaced model's old
+  // content shares no key with it, and selections are not counted.
+  if (!source.triangles && source.content_hash == model.source.content_hash) model.availability->mark(b);
+  return result;
+}
+
+bool Service::authorized(std::string_view authorization) const {
+  constexpr std::string_view kScheme = "Bearer ";
+  if (authorization.size() <= kScheme.size() || authorization.substr(0, kScheme.size()) != kScheme) return false;
+  const std::string_view presented = authorization.substr(kScheme.size());
+  bool match = false;
+  for (const std::string& token : options_.write_tokens) {
+    // Constant time in the presented bytes: no early exit on the first difference.
+    unsigned diff = static_cast<unsigned>(token.size() ^ presented.size());
+    for (std::size_t i = 0; i < presented.size(); ++i) {
+      const char expected = i < token.size() ? token[i] : '\0';
+      diff |= static_cast<unsigned char>(expected ^ presented[i]);
+    }
+    match |= (diff == 0 && !token.empty());
+  }
+  return match;
+}
+
+std::string Service::allowed_origin(std::string_view origin) const {
+  if (origin.empty()) return {};
+  for (const std::string& allowed : options_.cors_origins) {
+    if (allowed == "*") return "*";
+    if (allowed == origin) return std::string(origin);
+  }
+  return {};
+}
+
+bool Service::websocket_origin_allowed(std::string_view origin) const {
+  if (options_.cors_origins.empty() || origin.empty()) return true;
+  return !allowed_origin(origin).empty();
+}
+
+bool Service::try_open_stream() {
+  std::size_t current = open_streams_.load();
+  do {
+    if (current >= options_.limits.max_streams) return false;
+  } while (!open_streams_.compare_exchange_weak(current, current + 1));
+  metrics_.streams_total.fetch_add(1);
+  metrics_.streams_open.fetch_add(1);
+  return true;
+}
+
+void Service::close_stream() {
+  open_streams_.fetch_sub(1);
+  metrics_.streams_open.fetch_sub(1);
+}
+
+MetricsSnapshot Service::snapshot() const {
+  MetricsSnapshot s;
+  s.cache = cache_->stats();
+  s.models = catalog_.size();
+  s.compute_queued = pool_.queued();
+  s.compute_running = pool_.running();
+  s.compute_workers = pool_.workers();
+  s.ready = ready();
+  s.uptime_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+  return s;
+}
+
+std::string Service::metrics_text() const { return render_metrics(metrics_, snapshot(), options_.limits); }
+
+void Service::log(LogLevel level, std::string_view message) const {
+  if (log_) log_(level, message);
+}
+
+}  // namespace chihat::server

@@ -1,0 +1,107 @@
+#pragma once
+// Service: everything a request handler needs, in one place, with no sockets: the limits and
+// policy (tokens, CORS origins), the model catalog, the coefficient cache, the computation
+// threads, the metrics and the per-client rate limiter. The network layer (server/net) owns one
+// and passes it to handle_request (http_api.hpp) and to its WebSocket sessions.
+//
+// The core does not log: it reports through the LogSink given at construction (main wires it
+// to spdlog), from whichever thread the event happens on.
+// Thread safety: every method may be called from any thread.
+
+#include <atomic>
+#include <chrono>
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "chihat/common/coefficient_cache.hpp"
+#include "chihat/common/result.hpp"
+#include "core/catalog.hpp"
+#include "core/compute_pool.hpp"
+#include "core/limits.hpp"
+#include "core/metrics.hpp"
+#include "core/rate_limiter.hpp"
+
+namespace chihat::server {
+
+enum class LogLevel { kDebug, kInfo, kWarn, kError };
+using LogSink = std::function<void(LogLevel, std::string_view)>;
+
+// A band computation expected to take longer than this is logged at info level when it starts
+// and ends (progress of long computations); shorter ones at debug level.
+inline constexpr std::chrono::milliseconds kLongComputation{1000};
+// Per-core cost of one triangle·coefficient, for the estimate above: the cache's vectorised
+// surface engine for whole models (measured 42 ns on bob-11k band 40, 2-core EPYC), the fan of
+// ExactTransform for selections (~150 ns).
+inline constexpr double kSecondsPerTriangleCoefficient = 50e-9;
+inline constexpr double kSecondsPerTriangleCoefficientFan = 150e-9;
+
+struct ServiceOptions {
+  ServerLimits limits;
+  std::vector<std::string> write_tokens;  // any of them authorizes writes; empty: writing disabled
+  std::vector<std::string> cors_origins;  // allowed Origin values; "*" allows every origin
+  CacheOptions cache;                      // diagnostics are routed to the log sink when unset
+  int workers = 0;                         // computation threads; 0: hardware concurrency
+  std::string server_name = "chihat";      // the Server header
+};
+
+class Service {
+ public:
+  Service(ServiceOptions options, LogSink log = {});
+  ~Service();
+  Service(const Service&) = delete;
+  Service& operator=(const Service&) = delete;
+
+  const ServerLimits& limits() const { return options_.limits; }
+  const ServiceOptions& options() const { return options_; }
+  ModelCatalog& catalog() { return catalog_; }
+  CoefficientCache& cache() { return *cache_; }
+  ComputePool& pool() { return pool_; }
+  Metrics& metrics() { return metrics_; }
+  RateLimiter& rate_limiter() { return rate_limiter_; }
+
+  // Ready until draining starts (SIGTERM): /readyz, new streams and uploads depend on it.
+  bool ready() const { return !draining_.load(); }
+  void begin_draining() { draining_.store(true); }
+
+  // Band b of `source` (a source of `model`) from the cache, computing it on the calling thread
+  // if needed: call from a computation thread only. Counts computations and their time in the
+  // metrics, advances the model's availability for whole-model bands and logs long work.
+  Result<BandPtr> band(const Model& model, const ModelSource& source, int b);
+
+  // True when `authorization` is "Bearer <one of the tokens>" (constant-time comparison).
+  bool authorized(std::string_view authorization) const;
+  bool writing_enabled() const { return !options_.write_tokens.empty(); }
+  // The Access-Control-Allow-Origin value for a request from `origin`; empty when not allowed.
+  std::string allowed_origin(std::string_view origin) const;
+  // The WebSocket Origin check: true when no allowlist is configured or the origin is on it.
+  bool websocket_origin_allowed(std::string_view origin) const;
+
+  // Global stream slots (max_streams); try_open_stream counts the stream in the metrics.
+  bool try_open_stream();
+  void close_stream();
+
+  MetricsSnapshot snapshot() const;
+  std::string metrics_text() const;
+  void log(LogLevel level, std::string_view message) const;
+
+ private:
+  CacheOptions cache_options(CacheOptions cache);
+  void on_compute(int band) const;
+
+  ServiceOptions options_;
+  LogSink log_;
+  std::chrono::steady_clock::time_point started_;
+  std::atomic<bool> draining_{false};
+  std::atomic<std::size_t> open_streams_{0};
+  Metrics metrics_;
+  RateLimiter rate_limiter_;
+  ModelCatalog catalog_;
+  std::unique_ptr<CoefficientCache> cache_;
+  ComputePool pool_;  // last: its threads stop first, while everything they use still exists
+};
+
+}  // namespace chihat::server

@@ -1,0 +1,315 @@
+#include "core/wire.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <vector>
+
+#include "chihat/common/content_hash.hpp"
+
+namespace chihat::server {
+
+namespace {
+
+Error invalid(std::string message) { return make_error(ErrorCode::kInvalidArgument, std::move(message)); }
+
+bool finite(double v) { return std::isfinite(v); }
+
+Result<Vec3> vec3_from_proto(const v1::Vec3& v, const char* field) {
+  if (!finite(v.x()) || !finite(v.y()) || !finite(v.z())) {
+    return invalid(std::string("selection: ") + field + " is not finite");
+  }
+  return Vec3{v.x(), v.y(), v.z()};
+}
+
+// Splits on `sep`; an empty text gives no parts.
+std::vector<std::string_view> split(std::string_view text, char sep) {
+  std::vector<std::string_view> parts;
+  if (text.empty()) return parts;
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t at = text.find(sep, start);
+    parts.push_back(text.substr(start, at == std::string_view::npos ? std::string_view::npos : at - start));
+    if (at == std::string_view::npos) break;
+    start = at + 1;
+  }
+  return parts;
+}
+
+bool parse_double(std::string_view s, double& out) {
+  if (s.empty()) return false;
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && ptr == end && std::isfinite(out);
+}
+
+template <class Int>
+bool parse_int(std::string_view s, Int& out) {
+  if (s.empty()) return false;
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && ptr == end;
+}
+
+Result<std::vector<double>> numbers(std::string_view kind, std::string_view body, std::size_t count) {
+  const auto parts = split(body, ',');
+  if (parts.size() != count) {
+    return invalid("selection " + std::string(kind) + ": expected " + std::to_string(count) + " numbers, got " +
+                   std::to_string(parts.size()));
+  }
+  std::vector<double> values(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    if (!parse_double(parts[i], values[i])) {
+      return invalid("selection " + std::string(kind) + ": '" + std::string(parts[i].substr(0, 32)) +
+                     "' is not a finite number");
+    }
+  }
+  return values;
+}
+
+}  // namespace
+
+Result<BandEncoding> encoding_from_proto(int encoding) {
+  switch (encoding) {
+    case v1::ENCODING_UNSPECIFIED:
+    case v1::ENCODING_FLOAT32:
+      return BandEncoding::kFloat32;
+    case v1::ENCODING_FLOAT64:
+      return BandEncoding::kFloat64;
+    case v1::ENCODING_QUANTIZED16:
+      return BandEncoding::kQuantized16;
+    default:
+      return invalid("unsupported encoding " + std::to_string(encoding));
+  }
+}
+
+v1::Encoding to_proto(BandEncoding encoding) {
+  switch (encoding) {
+    case BandEncoding::kFloat64:
+      return v1::ENCODING_FLOAT64;
+    case BandEncoding::kFloat32:
+      return v1::ENCODING_FLOAT32;
+    case BandEncoding::kQuantized16:
+      return v1::ENCODING_QUANTIZED16;
+  }
+  return v1::ENCODING_FLOAT32;
+}
+
+v1::ErrorCode to_proto(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::kInvalidArgument:
+      return v1::ERROR_CODE_INVALID_ARGUMENT;
+    case ErrorCode::kIo:
+      return v1::ERROR_CODE_IO;
+    case ErrorCode::kParse:
+      return v1::ERROR_CODE_PARSE;
+    case ErrorCode::kLimit:
+      return v1::ERROR_CODE_LIMIT;
+    case ErrorCode::kInvalidMesh:
+      return v1::ERROR_CODE_INVALID_MESH;
+    case ErrorCode::kNotFound:
+      return v1::ERROR_CODE_NOT_FOUND;
+    case ErrorCode::kInternal:
+      return v1::ERROR_CODE_INTERNAL;
+  }
+  return v1::ERROR_CODE_INTERNAL;
+}
+
+Result<Selection> selection_from_proto(const v1::Selection& selection) {
+  switch (selection.kind_case()) {
+    case v1::Selection::KIND_NOT_SET:
+      return Selection::all();
+    case v1::Selection::kTriangles: {
+      const auto& list = selection.triangles();
+      std::vector<std::uint32_t> indices(list.indices().begin(), list.indices().end());
+      std::vector<IndexRange> ranges;
+      ranges.reserve(static_cast<std::size_t>(list.ranges_size()));
+      for (const auto& r : list.ranges()) {
+        if (r.begin() > r.end()) {
+          return invalid("selection: triangle range " + std::to_string(r.begin()) + ".." + std::to_string(r.end()) +
+                         " has begin > end");
+        }
+        if (r.begin() < r.end()) ranges.push_back({r.begin(), r.end()});
+      }
+      return Selection::indices(std::move(indices), std::move(ranges));
+    }
+    case v1::Selection::kBox: {
+      auto lo = vec3_from_proto(selection.box().min(), "box.min");
+      if (!lo) return lo.error();
+      auto hi = vec3_from_proto(selection.box().max(), "box.max");
+      if (!hi) return hi.error();
+      return Selection::box(*lo, *hi);
+    }
+    case v1::Selection::kSphere: {
+      auto c = vec3_from_proto(selection.sphere().centre(), "sphere.centre");
+      if (!c) return c.error();
+      if (!finite(selection.sphere().radius())) return invalid("selection: sphere.radius is not finite");
+      return Selection::sphere(*c, selection.sphere().radius());
+    }
+    case v1::Selection::kFrustum: {
+      const auto& f = selection.frustum();
+      FrustumSelection out;
+      auto eye = vec3_from_proto(f.eye(), "frustum.eye");
+      if (!eye) return eye.error();
+      auto dir = vec3_from_proto(f.direction(), "frustum.direction");
+      if (!dir) return dir.error();
+      auto up = vec3_from_proto(f.up(), "frustum.up");
+      if (!up) return up.error();
+      out.eye = *eye;
+      out.direction = *dir;
+      out.up = *up;
+      out.fov_y_degrees = f.vertical_fov_degrees();
+      out.aspect = f.aspect();
+      out.near = f.near_plane();
+      out.far = f.far_plane();
+      out.front_facing_only = f.front_facing_only();
+      return Selection::frustum(out);
+    }
+  }
+  return invalid("selection: unknown kind");
+}
+
+Result<Selection> parse_selection_text(std::string_view text, std::size_t max_items) {
+  if (text.empty() || text == "all") return Selection::all();
+  const std::size_t colon = text.find(':');
+  if (colon == std::string_view::npos) {
+    return invalid("selection: expected all, indices:..., box:..., sphere:... or frustum:...");
+  }
+  const std::string_view kind = text.substr(0, colon);
+  const std::string_view body = text.substr(colon + 1);
+  if (kind == "indices") {
+    const auto runs = split(body, ',');
+    if (runs.size() > max_items) {
+      return make_error(ErrorCode::kLimit, "selection: " + std::to_string(runs.size()) + " index runs, at most " +
+                                               std::to_string(max_items) + " allowed");
+    }
+    std::vector<std::uint32_t> indices;
+    std::vector<IndexRange> ranges;
+    for (std::string_view run : runs) {
+      const std::size_t dots = run.find("..");
+      std::uint32_t a = 0, b = 0;
+      if (dots == std::string_view::npos) {
+        if (!parse_int(run, a)) return invalid("selection indices: '" + std::string(run.substr(0, 32)) + "' is not an index");
+        indices.push_back(a);
+      } else {
+        if (!parse_int(run.substr(0, dots), a) || !parse_int(run.substr(dots + 2), b) || a >= b) {
+          return invalid("selection indices: '" + std::string(run.substr(0, 32)) + "' is not a run a..b with a < b");
+        }
+        ranges.push_back({a, b});
+      }
+    }
+    return Selection::indices(std::move(indices), std::move(ranges));
+  }
+  if (kind == "box") {
+    auto v = numbers(kind, body, 6);
+    if (!v) return v.error();
+    return Selection::box({(*v)[0], (*v)[1], (*v)[2]}, {(*v)[3], (*v)[4], (*v)[5]});
+  }
+  if (kind == "sphere") {
+    auto v = numbers(kind, body, 4);
+    if (!v) return v.error();
+    return Selection::sphere({(*v)[0], (*v)[1], (*v)[2]}, (*v)[3]);
+  }
+  if (kind == "frustum") {
+    std::string_view nums = body;
+    bool front = false;
+    if (const std::size_t at = body.rfind(",front="); at != std::string_view::npos) {
+      const std::string_view flag = body.substr(at + 7);
+      if (flag != "0" && flag != "1") return invalid("selection frustum: front must be 0 or 1");
+      front = flag == "1";
+      nums = body.substr(0, at);
+    }
+    auto v = numbers(kind, nums, 13);
+    if (!v) return v.error();
+    FrustumSelection f;
+    f.eye = {(*v)[0], (*v)[1], (*v)[2]};
+    f.direction = {(*v)[3], (*v)[4], (*v)[5]};
+    f.up = {(*v)[6], (*v)[7], (*v)[8]};
+    f.fov_y_degrees = (*v)[9];
+    f.aspect = (*v)[10];
+    f.near = (*v)[11];
+    f.far = (*v)[12];
+    f.front_facing_only = front;
+    return Selection::frustum(f);
+  }
+  return invalid("selection: unknown kind '" + std::string(kind.substr(0, 32)) + "'");
+}
+
+Result<Wavenumber> parse_wavenumber(std::string_view text) {
+  constexpr int kMaxComponent = 1'000'000;
+  const auto parts = split(text, ',');
+  if (parts.size() != 3) return invalid("k: expected three integers l,m,n");
+  Wavenumber k{};
+  for (int i = 0; i < 3; ++i) {
+    if (!parse_int(parts[static_cast<std::size_t>(i)], k[static_cast<std::size_t>(i)]) ||
+        std::abs(k[static_cast<std::size_t>(i)]) > kMaxComponent) {
+      return invalid("k: '" + std::string(parts[static_cast<std::size_t>(i)].substr(0, 32)) +
+                     "' is not an integer within +-" + std::to_string(kMaxComponent));
+    }
+  }
+  return k;
+}
+
+Result<ResolvedSource> resolve_selection(const Model& model, const Selection& selection, std::size_t max_items) {
+  ResolvedSource out{model.source, std::string(), model.stats.triangles};
+  if (selection.is_all()) return out;
+  SelectionOptions options;
+  options.max_indices = max_items;
+  auto picked = select_triangles(*model.mesh, selection, options);
+  if (!picked) return picked.error();
+  // Sorted and unique: as many as the mesh has is all of them.
+  if (picked->size() == model.mesh->triangles.size()) return out;
+  out.triangles = picked->size();
+  // The key names the resolved set, not the description: equal triangle sets mean equal
+  // coefficients whatever region picked them (the promise of Band.selection_hash).
+  out.wire_selection_hash = selection_hash(Selection::indices(*picked));
+  out.source.selection_hash = out.wire_selection_hash;
+  out.source.triangles = std::make_shared<const std::vector<std::uint32_t>>(std::move(*picked));
+  return out;
+}
+
+void fill_model_info(const Model& model, int max_band, v1::ModelInfo& info) {
+  auto vec = [](v1::Vec3* out, Vec3 v) {
+    out->set_x(v.x);
+    out->set_y(v.y);
+    out->set_z(v.z);
+  };
+  info.set_id(model.id);
+  info.set_content_hash(model.source.content_hash);
+  info.set_triangles(model.stats.triangles);
+  info.set_vertices(model.stats.vertices);
+  info.set_volume(model.stats.volume);
+  vec(info.mutable_bbox_min(), model.stats.bbox.min);
+  vec(info.mutable_bbox_max(), model.stats.bbox.max);
+  vec(info.mutable_frame_centre(), model.source.frame.centre());
+  info.set_frame_period(model.source.frame.period());
+  info.set_bands_available(static_cast<std::uint32_t>(model.availability->available()));
+  info.set_max_band(static_cast<std::uint32_t>(max_band));
+  info.set_name(model.name);
+}
+
+Result<bool> fill_band(const BandValues& band, BandEncoding encoding, std::string_view model_id,
+                       std::string_view selection_hash, std::uint32_t stream_id, v1::Band& out) {
+  auto payload = encode_band(band.values, encoding);
+  if (!payload) return payload.error();
+  out.set_stream_id(stream_id);
+  out.set_model_id(std::string(model_id));
+  out.set_selection_hash(std::string(selection_hash));
+  out.set_band(static_cast<std::uint32_t>(band.band));
+  out.set_encoding(to_proto(encoding));
+  out.set_count(static_cast<std::uint32_t>(band.values.size()));
+  out.set_scale(encoding == BandEncoding::kQuantized16 ? quantized16_scale(band.values) : 0.0);
+  out.set_payload(std::move(*payload));
+  return true;
+}
+
+std::string serialized_error(v1::ErrorCode code, std::string_view message, const std::uint32_t* stream_id) {
+  v1::ServerMessage m;
+  auto* e = m.mutable_error();
+  e->set_code(code);
+  e->set_message(std::string(message));
+  if (stream_id) e->set_stream_id(*stream_id);
+  return m.SerializeAsString();
+}
+
+}  // namespace chihat::server

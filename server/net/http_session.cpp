@@ -1,0 +1,203 @@
+#include "net/http_session.hpp"
+
+#include <utility>
+
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/beast/websocket/rfc6455.hpp>
+#include <spdlog/spdlog.h>
+
+#include "net/websocket_session.hpp"
+
+namespace chihat::server::detail {
+
+namespace {
+
+// Beast's default is 8 KiB too; named here because it is part of what a client may send.
+constexpr std::uint32_t kHeaderLimit = 8 * 1024;
+
+std::string peer_of(const tcp::socket& socket) {
+  beast::error_code ec;
+  const auto endpoint = socket.remote_endpoint(ec);
+  return ec ? std::string("unknown") : endpoint.address().to_string();
+}
+
+}  // namespace
+
+HttpSession::HttpSession(tcp::socket&& socket, NetContext& context, bool over_capacity)
+    : stream_(std::move(socket)), context_(context), peer_(peer_of(stream_.socket())), over_capacity_(over_capacity) {
+  context_.service.metrics().connections_open.fetch_add(1);
+  // Responses and band frames are written whole; Nagle's algorithm would only hold back the
+  // tail of each one waiting for an ACK (tens of ms against delayed ACKs).
+  beast::error_code ignored;
+  stream_.socket().set_option(tcp::no_delay(true), ignored);
+}
+
+HttpSession::~HttpSession() {
+  context_.sessions.remove(registry_id_);
+  context_.service.metrics().connections_open.fetch_sub(1);
+}
+
+void HttpSession::run() {
+  registry_id_ = context_.sessions.add(weak_from_this());
+  // A session accepted just as the shutdown began would miss the broadcast.
+  if (context_.shutting_down) closing_ = true;
+  net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->do_read_header(); });
+}
+
+void HttpSession::shutdown() {
+  net::post(stream_.get_executor(), [self = shared_from_this()] {
+    self->closing_ = true;
+    // Waiting for a request that may never come: close now. Otherwise the response in progress
+    // goes out with Connection: close.
+    if (!self->busy_) self->do_close();
+  });
+}
+
+void HttpSession::force_close() {
+  net::post(stream_.get_executor(), [self = shared_from_this()] {
+    beast::error_code ignored;
+    self->stream_.socket().close(ignored);
+  });
+}
+
+void HttpSession::do_read_header() {
+  if (closing_ && !first_request_) return do_close();
+  const ServerLimits& limits = context_.service.limits();
+  parser_.emplace();
+  parser_->header_limit(kHeaderLimit);
+  stream_.expires_after(first_request_ ? limits.header_timeout : limits.keep_alive_timeout);
+  http::async_read_header(stream_, buffer_, *parser_,
+                          beast::bind_front_handler(&HttpSession::on_read_header, shared_from_this()));
+}
+
+void HttpSession::on_read_header(beast::error_code ec, std::size_t /*bytes*/) {
+  if (ec == http::error::end_of_stream) return do_close();
+  if (ec) {
+    // A parse error (garbage, an oversized header) is answered once, then the connection ends:
+    // after a framing error nothing that follows can be trusted to start a request.
+    if (ec.category() == http::make_error_code(http::error::bad_target).category()) {
+      busy_ = true;
+      started_ = std::chrono::steady_clock::now();
+      method_.clear();
+      target_.clear();
+      Request header;
+      Response r = ec == http::error::header_limit
+                       ? error_response(context_.service, header, http::status::request_header_fields_too_large,
+                                        error_code::kLimit, "request header over 8 KiB")
+                       : error_response(context_.service, header, http::status::bad_request, error_code::kBadRequest,
+                                        "malformed HTTP request: " + ec.message());
+      r.keep_alive(false);
+      return send(std::move(r));
+    }
+    return fail(ec, "read header", peer_);
+  }
+  busy_ = true;
+  started_ = std::chrono::steady_clock::now();
+  const Request& header = parser_->get();
+  method_ = std::string(header.method_string());
+  target_ = std::string(header.target().substr(0, 512));
+  if (over_capacity_) {
+    return send(error_response(context_.service, header, http::status::service_unavailable, error_code::kUnavailable,
+                               "server at its connection limit; retry later"));
+  }
+  if (auto refused = check_admission(context_.service, header, RequestContext{peer_})) {
+    // The body (if any) is left unread, so the connection cannot be reused.
+    refused->keep_alive(false);
+    return send(std::move(*refused));
+  }
+  parser_->body_limit(body_limit(context_.service, header));
+  if (beast::iequals(header[http::field::expect], "100-continue")) {
+    continue_.emplace(http::status::continue_, header.version());
+    return http::async_write(stream_, *continue_, [self = shared_from_this()](beast::error_code wec, std::size_t) {
+      self->continue_.reset();
+      if (wec) return fail(wec, "write 100-continue", self->peer_);
+      self->do_read_body();
+    });
+  }
+  do_read_body();
+}
+
+void HttpSession::do_read_body() {
+  const ServerLimits& limits = context_.service.limits();
+  const bool upload = parser_->get().method() == http::verb::put || parser_->get().method() == http::verb::patch;
+  stream_.expires_after(upload ? limits.body_timeout : limits.header_timeout);
+  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read_body, shared_from_this()));
+}
+
+void HttpSession::on_read_body(beast::error_code ec, std::size_t /*bytes*/) {
+  if (ec == http::error::body_limit) {
+    Response r = error_response(context_.service, parser_->get(), http::status::payload_too_large,
+                                error_code::kPayloadTooLarge,
+                                "body exceeds the limit of " + std::to_string(body_limit(context_.service, parser_->get())) +
+                                    " bytes");
+    r.keep_alive(false);
+    return send(std::move(r));
+  }
+  if (ec) return fail(ec, "read body", peer_);
+  Request request = parser_->release();
+  if (beast::websocket::is_upgrade(request)) {
+    if (auto refused = check_upgrade(context_.service, request)) {
+      refused->keep_alive(false);
+      return send(std::move(*refused));
+    }
+    stream_.expires_never();
+    context_.service.metrics().count_request(101);
+    spdlog::info("{} \"{} {}\" 101 upgrade", peer_, method_, target_);
+    // The socket moves to the WebSocket session; this session ends with this handler.
+    std::make_shared<WebSocketSession>(stream_.release_socket(), context_, peer_)->run(std::move(request));
+    return;
+  }
+  dispatch(std::move(request));
+}
+
+void HttpSession::dispatch(Request request) {
+  Service& service = context_.service;
+  if (!needs_computation_thread(request)) return send(handle_request(service, request, RequestContext{peer_}));
+  // Slow work leaves the network thread; the answer comes back to this session's strand.
+  stream_.expires_never();
+  auto shared_request = std::make_shared<const Request>(std::move(request));
+  const bool queued = service.pool().submit([self = shared_from_this(), shared_request] {
+    Response response = handle_request(self->context_.service, *shared_request, RequestContext{self->peer_});
+    net::post(self->stream_.get_executor(),
+              [self, response = std::move(response)]() mutable { self->send(std::move(response)); });
+  });
+  if (!queued) {
+    send(error_response(service, *shared_request, http::status::service_unavailable, error_code::kUnavailable,
+                        "server is shutting down"));
+  }
+}
+
+void HttpSession::send(Response response) {
+  if (closing_ || context_.shutting_down) response.keep_alive(false);
+  const bool close = !response.keep_alive() || over_capacity_;
+  if (close) response.keep_alive(false);
+  response_.emplace(std::move(response));
+  stream_.expires_after(context_.service.limits().send_stall_timeout);
+  http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::on_write, shared_from_this(), close));
+}
+
+void HttpSession::on_write(bool close, beast::error_code ec, std::size_t bytes) {
+  const int status = static_cast<int>(response_->result_int());
+  Metrics& metrics = context_.service.metrics();
+  metrics.count_request(status);
+  metrics.http_response_bytes.fetch_add(bytes);
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started_).count();
+  spdlog::info("{} \"{} {}\" {} {} {:.1f}ms", peer_, method_.empty() ? "-" : method_, target_.empty() ? "-" : target_,
+               status, bytes, ms);
+  response_.reset();
+  busy_ = false;
+  first_request_ = false;
+  if (ec) return fail(ec, "write", peer_);
+  if (close || closing_) return do_close();
+  do_read_header();
+}
+
+void HttpSession::do_close() {
+  beast::error_code ec;
+  // Send a FIN so the client reads the whole response before the connection ends.
+  stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  stream_.socket().close(ec);
+}
+
+}  // namespace chihat::server::detail

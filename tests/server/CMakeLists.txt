@@ -1,0 +1,16 @@
+# chihat_server_tests: the server's core without sockets (core_test.cpp) and the real server on
+# 127.0.0.1:0 with Beast HTTP and WebSocket clients (server_test.cpp; the only TU with Beast's
+# client side), plus one child-process run of chihat-server for SIGTERM.
+add_executable(chihat_server_tests
+  core_test.cpp
+  server_test.cpp
+)
+target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
+                                                  GTest::gtest GTest::gtest_main chihat::warnings)
+target_include_directories(chihat_server_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(chihat_server_tests PRIVATE
+  CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+  CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+add_dependencies(chihat_server_tests chihat-server)
+gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)

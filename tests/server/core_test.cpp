@@ -1,0 +1,542 @@
+// The server core without sockets: the rate limiter, the wire parsers, and handle_request over
+// a real Service (routing, formats, ETags, errors, uploads and edits).
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include <google/protobuf/io/coded_stream.h>
+#include <nlohmann/json.hpp>
+
+#include "chihat/common/band_codec.hpp"
+#include "chihat/common/mesh_edit.hpp"
+#include "chihat/common/mesh_io.hpp"
+#include "chihat/common/selection.hpp"
+#include "core/band_formats.hpp"
+#include "core/http_api.hpp"
+#include "core/rate_limiter.hpp"
+#include "core/wire.hpp"
+#include "server_test_support.hpp"
+
+namespace chihat::server {
+namespace {
+
+using json = nlohmann::json;
+using test::kTestToken;
+
+Request make_request(http::verb method, std::string target, std::string body = {}) {
+  Request r{method, target, 11};
+  r.set(http::field::host, "localhost");
+  r.body() = std::move(body);
+  r.prepare_payload();
+  return r;
+}
+
+std::string read_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// Values of a decoded BandList body (see band_formats.hpp), per band.
+std::vector<v1::Band> parse_band_list(const std::string& body) {
+  std::vector<v1::Band> bands;
+  google::protobuf::io::CodedInputStream in(reinterpret_cast<const std::uint8_t*>(body.data()),
+                                            static_cast<int>(body.size()));
+  while (!in.ExpectAtEnd()) {
+    const std::uint32_t tag = in.ReadTag();
+    EXPECT_EQ(tag, (1u << 3) | 2u);
+    if (tag != ((1u << 3) | 2u)) break;
+    std::uint32_t length = 0;
+    EXPECT_TRUE(in.ReadVarint32(&length));
+    const auto limit = in.PushLimit(static_cast<int>(length));
+    v1::Band band;
+    EXPECT_TRUE(band.ParseFromCodedStream(&in));
+    in.PopLimit(limit);
+    bands.push_back(std::move(band));
+  }
+  return bands;
+}
+
+class CoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override { service_ = test::make_service(dir_); }
+  Response get(std::string target, std::vector<std::pair<http::field, std::string>> headers = {}) {
+    Request r = make_request(http::verb::get, std::move(target));
+    for (auto& [f, v] : headers) r.set(f, v);
+    return handle_request(*service_, r, {"127.0.0.1"});
+  }
+  Response write(http::verb method, std::string target, std::string body, const char* token = kTestToken) {
+    Request r = make_request(method, std::move(target), std::move(body));
+    if (token) r.set(http::field::authorization, std::string("Bearer ") + token);
+    return handle_request(*service_, r, {"127.0.0.1"});
+  }
+  static json body_json(const Response& r) { return json::parse(r.body()); }
+  static void expect_error(const Response& r, http::status status, const char* code) {
+    EXPECT_EQ(r.result(), status) << r.body();
+    EXPECT_EQ(r[http::field::content_type], "application/json");
+    const json j = json::parse(r.body(), nullptr, false);
+    ASSERT_TRUE(j.is_object()) << r.body();
+    EXPECT_EQ(j.value("code", ""), code) << r.body();
+    EXPECT_FALSE(j.value("message", "").empty());
+  }
+
+  test::ModelDirectory dir_;
+  std::unique_ptr<Service> service_;
+};
+
+TEST(RateLimiter, TokenBucketRefillsAtItsRate) {
+  RateLimiter limiter(10, 3);
+  const auto t0 = RateLimiter::Clock::now();
+  EXPECT_TRUE(limiter.allow("a", t0));
+  EXPECT_TRUE(limiter.allow("a", t0));
+  EXPECT_TRUE(limiter.allow("a", t0));
+  EXPECT_FALSE(limiter.allow("a", t0));
+  EXPECT_TRUE(limiter.allow("b", t0)) << "buckets are per client";
+  EXPECT_TRUE(limiter.allow("a", t0 + std::chrono::milliseconds(100)));
+  EXPECT_FALSE(limiter.allow("a", t0 + std::chrono::milliseconds(100)));
+  EXPECT_TRUE(RateLimiter(0, 1).allow("x")) << "rate 0 disables limiting";
+}
+
+TEST(RateLimiter, TableStaysBounded) {
+  RateLimiter limiter(1, 5, 100);
+  const auto t0 = RateLimiter::Clock::now();
+  for (int i = 0; i < 1000; ++i) limiter.allow("client-" + std::to_string(i), t0);
+  EXPECT_LE(limiter.tracked_clients(), 100u);
+}
+
+TEST(Wire, SelectionTextParsesEveryKindAndRejectsGarbage) {
+  auto all = parse_selection_text("", 10);
+  ASSERT_TRUE(all.ok());
+  EXPECT_TRUE(all->is_all());
+  auto runs = parse_selection_text("indices:0..10,12,20..22", 10);
+  ASSERT_TRUE(runs.ok());
+  EXPECT_EQ(canonical_text(*runs), "indices:0..10,12..13,20..22");
+  auto box = parse_selection_text("box:0,0,0,1,1,0.5", 10);
+  ASSERT_TRUE(box.ok());
+  EXPECT_EQ(box->kind(), Selection::Kind::kBox);
+  auto sphere = parse_selection_text("sphere:0.5,0.5,0.5,0.25", 10);
+  ASSERT_TRUE(sphere.ok());
+  EXPECT_EQ(sphere->kind(), Selection::Kind::kSphere);
+  auto frustum = parse_selection_text("frustum:0,0,5,0,0,-1,0,1,0,60,1,0.1,10,front=1", 10);
+  ASSERT_TRUE(frustum.ok());
+  EXPECT_TRUE(frustum->frustum_selection().front_facing_only);
+  for (const char* bad : {"box:1,2", "sphere:0,0,0,nan", "indices:5..2", "indices:x", "cone:1", "box", "box:1,2,3,4,5,inf"}) {
+    EXPECT_FALSE(parse_selection_text(bad, 10).ok()) << bad;
+  }
+  auto too_many = parse_selection_text("indices:1,2,3,4", 3);
+  ASSERT_FALSE(too_many.ok());
+  EXPECT_EQ(too_many.error().code, ErrorCode::kLimit);
+}
+
+TEST(Wire, WavenumberAndEncodingParsing) {
+  auto k = parse_wavenumber("1,-2,3");
+  ASSERT_TRUE(k.ok());
+  EXPECT_EQ(*k, (Wavenumber{1, -2, 3}));
+  for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,2,99999999999", "1, 2,3"}) EXPECT_FALSE(parse_wavenumber(bad).ok()) << bad;
+  EXPECT_EQ(*encoding_from_proto(v1::ENCODING_UNSPECIFIED), BandEncoding::kFloat32);
+  EXPECT_EQ(*encoding_from_proto(v1::ENCODING_QUANTIZED16), BandEncoding::kQuantized16);
+  EXPECT_FALSE(encoding_from_proto(77).ok());
+}
+
+TEST(Wire, PercentDecodingAndETagComparison) {
+  bool ok = false;
+  EXPECT_EQ(percent_decode("box%3A0%2C1", ok), "box:0,1");
+  EXPECT_TRUE(ok);
+  percent_decode("%4", ok);
+  EXPECT_FALSE(ok);
+  percent_decode("%zz", ok);
+  EXPECT_FALSE(ok);
+  EXPECT_TRUE(etag_matches("\"a\", \"b\"", "\"b\""));
+  EXPECT_TRUE(etag_matches("W/\"b\"", "\"b\""));
+  EXPECT_TRUE(etag_matches("*", "\"b\""));
+  EXPECT_FALSE(etag_matches("\"a\"", "\"b\""));
+}
+
+TEST(BandFormats, NpyHeaderIsAlignedAndDescribesTheRows) {
+  for (std::size_t rows : {0u, 1u, 12345u}) {
+    const std::string h = npy_header(rows, BandEncoding::kFloat64);
+    EXPECT_EQ(h.size() % 64, 0u);
+    EXPECT_EQ(h.substr(0, 6), "\x93NUMPY");
+    EXPECT_NE(h.find("'shape': (" + std::to_string(rows) + ",)"), std::string::npos);
+    EXPECT_EQ(h.back(), '\n');
+  }
+  EXPECT_NE(npy_header(1, BandEncoding::kFloat32).find("<c8"), std::string::npos);
+}
+
+TEST_F(CoreTest, DirectoryLoadSkipsInvalidFilesWithTheReason) {
+  auto load = load_model_directory(dir_.path(), MeshLimits{}, service_->cache(), 4);
+  EXPECT_EQ(load.models.size(), 4u);
+  ASSERT_EQ(load.skipped.size(), 2u);
+  for (const auto& s : load.skipped) EXPECT_FALSE(s.reason.empty()) << s.path;
+  MeshLimits tiny;
+  tiny.max_triangles = 100;
+  auto limited = load_model_directory(dir_.path(), tiny, service_->cache(), 4);
+  EXPECT_EQ(limited.models.size(), 2u) << "knight (1000) and icosphere2 (320) exceed 100 triangles";
+}
+
+TEST_F(CoreTest, HealthReadinessAndMetrics) {
+  EXPECT_EQ(get("/healthz").result(), http::status::ok);
+  EXPECT_EQ(get("/readyz").result(), http::status::ok);
+  const Response metrics = get("/metrics");
+  EXPECT_EQ(metrics.result(), http::status::ok);
+  EXPECT_NE(metrics[http::field::content_type].find("text/plain"), std::string::npos);
+  for (const char* name : {"chihat_http_requests_total", "chihat_streams_open", "chihat_cache_memory_hits_total",
+                           "chihat_cache_misses_total", "chihat_cache_memory_bytes", "chihat_compute_seconds_total",
+                           "chihat_websocket_sent_bytes_total", "chihat_limit_max_band"}) {
+    EXPECT_NE(metrics.body().find(std::string("# TYPE ") + name), std::string::npos) << name;
+  }
+  service_->begin_draining();
+  EXPECT_EQ(get("/readyz").result(), http::status::service_unavailable);
+  EXPECT_EQ(get("/healthz").result(), http::status::ok);
+}
+
+TEST_F(CoreTest, ModelListingAndInfoInJsonAndProtobuf) {
+  const Response list = get("/v1/models");
+  ASSERT_EQ(list.result(), http::status::ok);
+  const json j = body_json(list);
+  ASSERT_EQ(j["models"].size(), 4u);
+  EXPECT_EQ(j["models"][0]["id"], "icosphere2");
+  const Response info = get("/v1/models/knight-1k");
+  ASSERT_EQ(info.result(), http::status::ok);
+  EXPECT_EQ(body_json(info)["triangles"], 1000);
+  EXPECT_EQ(body_json(info)["max_band"], 24);
+  const Response proto = get("/v1/models/knight-1k", {{http::field::accept, "application/protobuf"}});
+  ASSERT_EQ(proto.result(), http::status::ok);
+  EXPECT_EQ(proto[http::field::content_type], "application/protobuf");
+  v1::ModelInfo parsed;
+  ASSERT_TRUE(parsed.ParseFromString(proto.body()));
+  EXPECT_EQ(parsed.id(), "knight-1k");
+  EXPECT_EQ(parsed.content_hash(), body_json(info)["content_hash"]);
+  v1::ModelList all;
+  ASSERT_TRUE(all.ParseFromString(get("/v1/models", {{http::field::accept, "application/x-protobuf"}}).body()));
+  EXPECT_EQ(all.models_size(), 4);
+}
+
+TEST_F(CoreTest, RoutingErrorsAreJsonWithTheRightStatus) {
+  expect_error(get("/nothing"), http::status::not_found, "not_found");
+  expect_error(get("/v1/models/missing"), http::status::not_found, "not_found");
+  expect_error(get("/v1/models/bad%20id"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/" + std::string(65, 'a')), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?from=3&to=1"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?to=25"), http::status::bad_request, "limit_exceeded");
+  expect_error(get("/v1/models/knight-1k/bands?from=x"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?form=1"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?encoding=float16"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?selection=cone:1"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?selection=indices:999999"), http::status::bad_request,
+               "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/bands?from=0&from=1"), http::status::bad_request, "bad_request");
+  expect_error(get("/v1/models/knight-1k/bands", {{http::field::accept, "image/png"}}), http::status::not_acceptable,
+               "not_acceptable");
+  expect_error(get("/v1/models/knight-1k/bands?content_hash=0000"), http::status::conflict, "conflict");
+  expect_error(get("/v1/models/knight-1k/coefficient"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/knight-1k/coefficient?k=100,0,0"), http::status::bad_request, "limit_exceeded");
+  expect_error(get("/v1/stream"), http::status::upgrade_required, "upgrade_required");
+  ServerLimits few = test::test_limits();
+  few.max_values_per_http_request = 50;
+  auto small = test::make_service(dir_, test::test_options(few));
+  expect_error(handle_request(*small, make_request(http::verb::get, "/v1/models/knight-1k/bands?from=0&to=4"),
+                              {"127.0.0.1"}),
+               http::status::bad_request, "limit_exceeded");
+  Request post = make_request(http::verb::post, "/v1/models");
+  const Response r = handle_request(*service_, post, {"127.0.0.1"});
+  expect_error(r, http::status::method_not_allowed, "method_not_allowed");
+  EXPECT_EQ(r[http::field::allow], "GET, HEAD");
+}
+
+TEST_F(CoreTest, JsonProtobufAndNpyCarryTheSameValues) {
+  for (const char* encoding : {"float64", "float32", "quantized16"}) {
+    SCOPED_TRACE(encoding);
+    const std::string target = std::string("/v1/models/knight-1k/bands?from=0&to=4&encoding=") + encoding;
+    const Response as_json = get(target);
+    const Response as_proto = get(target, {{http::field::accept, "application/protobuf"}});
+    const Response as_npy = get(target + "&format=npy");
+    ASSERT_EQ(as_json.result(), http::status::ok);
+    ASSERT_EQ(as_proto.result(), http::status::ok);
+    ASSERT_EQ(as_npy.result(), http::status::ok);
+    EXPECT_EQ(as_proto[http::field::content_type], "application/protobuf");
+    EXPECT_EQ(as_npy[http::field::content_type], "application/x-npy");
+    const BandEncoding enc = *parse_band_encoding(encoding);
+
+    // Protobuf: decode every payload.
+    std::vector<std::complex<double>> from_proto;
+    std::vector<Wavenumber> ks;
+    const auto bands = parse_band_list(as_proto.body());
+    ASSERT_EQ(bands.size(), 5u);
+    for (std::size_t i = 0; i < bands.size(); ++i) {
+      EXPECT_EQ(bands[i].band(), i);
+      EXPECT_EQ(bands[i].encoding(), to_proto(enc));
+      auto values = decode_band(bands[i].payload(), enc, static_cast<int>(bands[i].band()));
+      ASSERT_TRUE(values.ok()) << values.error().message;
+      from_proto.insert(from_proto.end(), values->begin(), values->end());
+      const auto band_ks = band_wavenumbers(static_cast<int>(i));
+      ks.insert(ks.end(), band_ks.begin(), band_ks.end());
+    }
+    // JSON: k and values written out.
+    const json j = body_json(as_json);
+    std::size_t n = 0;
+    for (const auto& band : j["bands"]) {
+      for (const auto& v : band["values"]) {
+        ASSERT_LT(n, ks.size());
+        EXPECT_EQ(v["k"][0].get<int>(), ks[n][0]);
+        EXPECT_EQ(v["k"][1].get<int>(), ks[n][1]);
+        EXPECT_EQ(v["k"][2].get<int>(), ks[n][2]);
+        EXPECT_EQ(v["re"].get<double>(), from_proto[n].real());
+        EXPECT_EQ(v["im"].get<double>(), from_proto[n].imag());
+        ++n;
+      }
+    }
+    EXPECT_EQ(n, from_proto.size());
+    // npy: header, then rows of (band i4, k 3×i4, c complex).
+    const std::string& npy = as_npy.body();
+    const std::size_t header = 10 + static_cast<unsigned char>(npy[8]) + 256u * static_cast<unsigned char>(npy[9]);
+    const std::size_t value_bytes = enc == BandEncoding::kFloat32 ? 8 : 16;
+    const std::size_t row = 16 + value_bytes;
+    ASSERT_EQ(npy.size(), header + row * from_proto.size());
+    for (std::size_t i = 0; i < from_proto.size(); ++i) {
+      const char* p = npy.data() + header + i * row;
+      std::int32_t k[3];
+      std::memcpy(k, p + 4, 12);
+      EXPECT_EQ(k[0], ks[i][0]);
+      EXPECT_EQ(k[2], ks[i][2]);
+      double re, im;
+      if (value_bytes == 8) {
+        float f[2];
+        std::memcpy(f, p + 16, 8);
+        re = f[0];
+        im = f[1];
+      } else {
+        std::memcpy(&re, p + 16, 8);
+        std::memcpy(&im, p + 24, 8);
+      }
+      EXPECT_EQ(re, from_proto[i].real());
+      EXPECT_EQ(im, from_proto[i].imag());
+    }
+  }
+}
+
+TEST_F(CoreTest, BandsEqualTheLibraryAndTheCoefficientEndpointAgrees) {
+  const SolidMesh knight = test::load_reference("knight-1k.ply");
+  const ModelFrame frame = *ModelFrame::around(knight.report.bbox);
+  const double scale = knight.report.volume / std::pow(frame.period(), 3);
+  const Response r = get("/v1/models/knight-1k/bands?from=0&to=3&encoding=float64",
+                         {{http::field::accept, "application/protobuf"}});
+  const auto bands = parse_band_list(r.body());
+  ASSERT_EQ(bands.size(), 4u);
+  for (int b = 0; b <= 3; ++b) {
+    // Whole-model bands come from the vectorised surface engine: the fan's values to rounding.
+    const auto expected = test::library_band(knight.mesh, frame, b);
+    auto got = decode_band(bands[static_cast<std::size_t>(b)].payload(), BandEncoding::kFloat64, b);
+    ASSERT_TRUE(got.ok());
+    ASSERT_EQ(got->size(), expected.size());
+    for (std::size_t i = 0; i < expected.size(); ++i) {
+      EXPECT_LE(std::abs((*got)[i] - expected[i]), 1e-13 * scale) << "band " << b << " #" << i;
+    }
+  }
+  // k = (1, -2, 0) is in band 2 (cached now) and (-1, 2, 0) is its conjugate (computed anew).
+  const auto ks = band_wavenumbers(2);
+  const auto expected = test::library_band(knight.mesh, frame, 2);
+  const auto at = std::find(ks.begin(), ks.end(), Wavenumber{1, -2, 0}) - ks.begin();
+  const json cached = body_json(get("/v1/models/knight-1k/coefficient?k=1,-2,0"));
+  EXPECT_EQ(cached["band"], 2);
+  const auto band2 = decode_band(bands[2].payload(), BandEncoding::kFloat64, 2);
+  ASSERT_TRUE(band2.ok());
+  const std::complex<double> served = (*band2)[static_cast<std::size_t>(at)];
+  EXPECT_EQ(cached["re"].get<double>(), served.real()) << "read from the cached band";
+  EXPECT_EQ(cached["im"].get<double>(), served.imag());
+  const json conjugate = body_json(get("/v1/models/knight-1k/coefficient?k=-1,2,0"));
+  EXPECT_EQ(conjugate["re"].get<double>(), served.real());
+  EXPECT_EQ(conjugate["im"].get<double>(), -served.imag());
+  EXPECT_LE(std::abs(served - expected[static_cast<std::size_t>(at)]), 1e-13 * scale);
+  const json uncached = body_json(get("/v1/models/knight-1k/coefficient?k=0,0,7"));
+  const auto band7 = test::library_band(knight.mesh, frame, 7);
+  const auto ks7 = band_wavenumbers(7);
+  const auto at7 = std::find(ks7.begin(), ks7.end(), Wavenumber{0, 0, 7}) - ks7.begin();
+  EXPECT_EQ(uncached["re"].get<double>(), band7[static_cast<std::size_t>(at7)].real()) << "computed by the fan";
+  EXPECT_EQ(uncached["im"].get<double>(), band7[static_cast<std::size_t>(at7)].imag());
+}
+
+TEST_F(CoreTest, SelectionsAreKeyedByTheirResolvedTriangles) {
+  const SolidMesh cube = test::load_reference("unit-cube.off");
+  const ModelFrame frame = *ModelFrame::around(cube.report.bbox);
+  // The bottom face (z = 0): its two triangles' centroids lie in the box.
+  const std::string box = "/v1/models/unit-cube/bands?from=0&to=2&encoding=float64&format=protobuf&selection=box%3A-1,-1,-0.1,2,2,0.1";
+  const auto bands = parse_band_list(get(box).body());
+  ASSERT_EQ(bands.size(), 3u);
+  EXPECT_FALSE(bands[0].selection_hash().empty());
+  auto picked = select_triangles(cube.mesh, Selection::box({-1, -1, -0.1}, {2, 2, 0.1}));
+  ASSERT_TRUE(picked.ok());
+  ASSERT_EQ(picked->size(), 2u);
+  EXPECT_EQ(bands[0].selection_hash(), selection_hash(Selection::indices(*picked)));
+  for (int b = 0; b <= 2; ++b) {
+    const auto expected = test::library_band(cube.mesh, frame, b, *picked);
+    auto got = decode_band(bands[static_cast<std::size_t>(b)].payload(), BandEncoding::kFloat64, b);
+    ASSERT_TRUE(got.ok());
+    for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_EQ((*got)[i], expected[i]);
+  }
+  // The same triangles by index: same hash.
+  const std::string by_index = "/v1/models/unit-cube/bands?from=0&to=0&format=protobuf&selection=indices:" +
+                               std::to_string((*picked)[0]) + "," + std::to_string((*picked)[1]);
+  EXPECT_EQ(parse_band_list(get(by_index).body())[0].selection_hash(), bands[0].selection_hash());
+  // A box around everything is the whole model.
+  const auto whole = parse_band_list(get("/v1/models/unit-cube/bands?format=protobuf&selection=box:-5,-5,-5,5,5,5").body());
+  EXPECT_TRUE(whole[0].selection_hash().empty());
+}
+
+TEST_F(CoreTest, StrongETagRevalidatesWith304) {
+  const std::string target = "/v1/models/tetrahedron/bands?from=0&to=2";
+  const Response first = get(target);
+  ASSERT_EQ(first.result(), http::status::ok);
+  const std::string etag(first[http::field::etag]);
+  ASSERT_FALSE(etag.empty());
+  EXPECT_EQ(etag.front(), '"') << "strong, not W/";
+  EXPECT_EQ(first[http::field::cache_control], "public, no-cache");
+  const Response again = get(target, {{http::field::if_none_match, etag}});
+  EXPECT_EQ(again.result(), http::status::not_modified);
+  EXPECT_TRUE(again.body().empty());
+  EXPECT_EQ(again[http::field::etag], etag);
+  EXPECT_EQ(get(target + "&encoding=float64", {{http::field::if_none_match, etag}}).result(), http::status::ok);
+  EXPECT_NE(get(target, {{http::field::accept, "application/protobuf"}})[http::field::etag], etag);
+  // Pinned to the content hash: immutable.
+  const std::string hash = body_json(get("/v1/models/tetrahedron"))["content_hash"];
+  const Response pinned = get(target + "&content_hash=" + hash);
+  EXPECT_EQ(pinned[http::field::cache_control], "public, max-age=31536000, immutable");
+}
+
+TEST_F(CoreTest, CorsHeadersForAllowedOriginsOnly) {
+  const Response allowed = get("/v1/models", {{http::field::origin, "https://viewer.example"}});
+  EXPECT_EQ(allowed[http::field::access_control_allow_origin], "https://viewer.example");
+  const Response other = get("/v1/models", {{http::field::origin, "https://evil.example"}});
+  EXPECT_EQ(other.count(http::field::access_control_allow_origin), 0u);
+  Request preflight = make_request(http::verb::options, "/v1/models/x");
+  preflight.set(http::field::origin, "https://viewer.example");
+  const Response p = handle_request(*service_, preflight, {"127.0.0.1"});
+  EXPECT_EQ(p.result(), http::status::no_content);
+  EXPECT_NE(p[http::field::access_control_allow_methods].find("PUT"), std::string::npos);
+  EXPECT_NE(p[http::field::access_control_allow_headers].find("Authorization"), std::string::npos);
+}
+
+TEST_F(CoreTest, UploadEditAndDeleteNeedTheToken) {
+  const std::string cube = read_file(test::data_dir() / "reference" / "unit-cube.off");
+  expect_error(write(http::verb::put, "/v1/models/box", cube, nullptr), http::status::unauthorized, "unauthorized");
+  expect_error(write(http::verb::put, "/v1/models/box", cube, "wrong"), http::status::unauthorized, "unauthorized");
+  expect_error(write(http::verb::delete_, "/v1/models/knight-1k", "", nullptr), http::status::unauthorized,
+               "unauthorized");
+  const Response created = write(http::verb::put, "/v1/models/box?name=My%20box", cube);
+  ASSERT_EQ(created.result(), http::status::created) << created.body();
+  EXPECT_EQ(created[http::field::location], "/v1/models/box");
+  EXPECT_EQ(body_json(created)["name"], "My box");
+  EXPECT_EQ(write(http::verb::put, "/v1/models/box", cube).result(), http::status::ok) << "replaced";
+  // Bands 0..2 computed, then an edit moves a corner out: the bands are updated incrementally
+  // and equal a recomputation.
+  ASSERT_EQ(get("/v1/models/box/bands?from=0&to=2").result(), http::status::ok);
+  EXPECT_EQ(body_json(get("/v1/models/box"))["bands_available"], 3);
+  const SolidMesh original = test::load_reference("unit-cube.off");
+  std::uint32_t corner = 0;
+  for (std::uint32_t v = 0; v < original.mesh.vertices.size(); ++v) {
+    const Vec3 p = original.mesh.vertices[v];
+    if (p.x == 1 && p.y == 1 && p.z == 1) corner = v;
+  }
+  const std::string edit = "{\"moved_vertices\": [{\"vertex\": " + std::to_string(corner) + ", \"position\": [1.1, 1.1, 1.1]}]}";
+  expect_error(write(http::verb::patch, "/v1/models/box", edit, nullptr), http::status::unauthorized, "unauthorized");
+  const Response edited = write(http::verb::patch, "/v1/models/box", edit);
+  ASSERT_EQ(edited.result(), http::status::ok) << edited.body();
+  EXPECT_EQ(body_json(edited)["bands_available"], 3) << "updated bands are stored under the new content";
+  EXPECT_GT(body_json(edited)["volume"].get<double>(), 1.0);
+  MeshEdit mesh_edit;
+  mesh_edit.moved_vertices.push_back({corner, {1.1, 1.1, 1.1}});
+  auto moved = apply_edit(original.mesh, mesh_edit);
+  ASSERT_TRUE(moved.ok());
+  const ModelFrame frame = *ModelFrame::around(original.report.bbox);
+  const auto bands = parse_band_list(get("/v1/models/box/bands?from=0&to=3&encoding=float64&format=protobuf").body());
+  ASSERT_EQ(bands.size(), 4u);
+  for (int b = 0; b <= 3; ++b) {
+    const auto expected = test::library_band(*moved, frame, b);
+    auto got = decode_band(bands[static_cast<std::size_t>(b)].payload(), BandEncoding::kFloat64, b);
+    ASSERT_TRUE(got.ok());
+    for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_LE(std::abs((*got)[i] - expected[i]), 1e-13 * 0.512);
+  }
+  expect_error(write(http::verb::patch, "/v1/models/box", "{\"moved_vertices\": 3}"), http::status::bad_request,
+               "invalid_argument");
+  expect_error(write(http::verb::patch, "/v1/models/box", "{\"typo\": []}"), http::status::bad_request,
+               "invalid_argument");
+  expect_error(write(http::verb::patch, "/v1/models/box", "not json"), http::status::bad_request, "parse_error");
+  expect_error(write(http::verb::patch, "/v1/models/box", "{\"removed_triangles\": [0]}"),
+               http::status::unprocessable_entity, "invalid_mesh");
+  const std::string far = "{\"moved_vertices\": [{\"vertex\": " + std::to_string(corner) + ", \"position\": [9, 9, 9]}]}";
+  expect_error(write(http::verb::patch, "/v1/models/box", far), http::status::unprocessable_entity, "invalid_mesh");
+  EXPECT_EQ(write(http::verb::delete_, "/v1/models/box", "").result(), http::status::no_content);
+  expect_error(get("/v1/models/box"), http::status::not_found, "not_found");
+  expect_error(write(http::verb::delete_, "/v1/models/box", ""), http::status::not_found, "not_found");
+}
+
+TEST_F(CoreTest, UploadsAreValidated) {
+  expect_error(write(http::verb::put, "/v1/models/x", ""), http::status::bad_request, "parse_error");
+  expect_error(write(http::verb::put, "/v1/models/x", "OFF\n1000 1 0\n0 0 0\n"), http::status::bad_request,
+               "parse_error");
+  const std::string open_box = "OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n";
+  expect_error(write(http::verb::put, "/v1/models/x", open_box), http::status::unprocessable_entity, "invalid_mesh");
+  expect_error(write(http::verb::put, "/v1/models/x?mesh_format=gltf", open_box), http::status::bad_request,
+               "invalid_argument");
+  expect_error(write(http::verb::put, "/v1/models/bad.id", open_box), http::status::bad_request, "invalid_argument");
+  // Over the triangle limit.
+  ServerLimits small = test::test_limits();
+  small.max_triangles_per_model = 100;
+  auto limited = test::make_service(dir_, test::test_options(small));
+  Request put = make_request(http::verb::put, "/v1/models/k", read_file(test::data_dir() / "reference" / "knight-1k.ply"));
+  put.set(http::field::authorization, std::string("Bearer ") + kTestToken);
+  expect_error(handle_request(*limited, put, {"127.0.0.1"}), http::status::payload_too_large, "limit_exceeded");
+  // Writing disabled without a token.
+  ServiceOptions no_token = test::test_options();
+  no_token.write_tokens.clear();
+  auto read_only = test::make_service(dir_, std::move(no_token));
+  expect_error(handle_request(*read_only, put, {"127.0.0.1"}), http::status::forbidden, "forbidden");
+}
+
+TEST_F(CoreTest, AdmissionRefusesBeforeTheBody) {
+  ServerLimits limits = test::test_limits();
+  limits.requests_per_second = 1;
+  limits.request_burst = 2;
+  limits.max_upload_bytes = 1000;
+  auto service = test::make_service(dir_, test::test_options(limits));
+  Request get_models = make_request(http::verb::get, "/v1/models");
+  EXPECT_FALSE(check_admission(*service, get_models, {"10.0.0.1"}).has_value());
+  EXPECT_FALSE(check_admission(*service, get_models, {"10.0.0.1"}).has_value());
+  auto limited = check_admission(*service, get_models, {"10.0.0.1"});
+  ASSERT_TRUE(limited.has_value());
+  expect_error(*limited, http::status::too_many_requests, "rate_limited");
+  EXPECT_EQ((*limited)[http::field::retry_after], "1");
+  Request big = make_request(http::verb::put, "/v1/models/x");
+  big.set(http::field::content_length, "5000");
+  big.set(http::field::authorization, std::string("Bearer ") + kTestToken);
+  auto too_big = check_admission(*service, big, {"10.0.0.2"});
+  ASSERT_TRUE(too_big.has_value());
+  expect_error(*too_big, http::status::payload_too_large, "payload_too_large");
+  Request anonymous = make_request(http::verb::put, "/v1/models/x");
+  auto unauthorized = check_admission(*service, anonymous, {"10.0.0.3"});
+  ASSERT_TRUE(unauthorized.has_value());
+  EXPECT_EQ(unauthorized->result(), http::status::unauthorized);
+  EXPECT_EQ(body_limit(*service, anonymous), 1000u);
+  EXPECT_TRUE(needs_computation_thread(make_request(http::verb::get, "/v1/models/a/bands?from=1")));
+  EXPECT_FALSE(needs_computation_thread(get_models));
+}
+
+TEST_F(CoreTest, UpgradeChecks) {
+  Request up = make_request(http::verb::get, "/v1/stream");
+  up.set(http::field::upgrade, "websocket");
+  up.set(http::field::sec_websocket_protocol, "other, chihat.v1");
+  EXPECT_FALSE(check_upgrade(*service_, up).has_value());
+  up.set(http::field::sec_websocket_protocol, "chihat.v2");
+  EXPECT_EQ(check_upgrade(*service_, up)->result(), http::status::bad_request);
+  up.set(http::field::sec_websocket_protocol, "chihat.v1");
+  up.set(http::field::origin, "https://evil.example");
+  EXPECT_EQ(check_upgrade(*service_, up)->result(), http::status::forbidden);
+  up.set(http::field::origin, "https://viewer.example");
+  EXPECT_FALSE(check_upgrade(*service_, up).has_value());
+  up.target("/elsewhere");
+  EXPECT_EQ(check_upgrade(*service_, up)->result(), http::status::not_found);
+}
+
+}  // namespace
+}  // namespace chihat::server
