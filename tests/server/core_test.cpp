@@ -6,7 +6,6 @@
 #include <fstream>
 #include <sstream>
 
-#include <google/protobuf/io/coded_stream.h>
 #include <nlohmann/json.hpp>
 
 #include "chihat/common/band_codec.hpp"
@@ -38,24 +37,11 @@ std::string read_file(const std::filesystem::path& path) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-// Values of a decoded BandList body (see band_formats.hpp), per band.
+// The bands of a protobuf body: a chihat.v1.BandList (band_formats.hpp writes its bytes).
 std::vector<v1::Band> parse_band_list(const std::string& body) {
-  std::vector<v1::Band> bands;
-  google::protobuf::io::CodedInputStream in(reinterpret_cast<const std::uint8_t*>(body.data()),
-                                            static_cast<int>(body.size()));
-  while (!in.ExpectAtEnd()) {
-    const std::uint32_t tag = in.ReadTag();
-    EXPECT_EQ(tag, (1u << 3) | 2u);
-    if (tag != ((1u << 3) | 2u)) break;
-    std::uint32_t length = 0;
-    EXPECT_TRUE(in.ReadVarint32(&length));
-    const auto limit = in.PushLimit(static_cast<int>(length));
-    v1::Band band;
-    EXPECT_TRUE(band.ParseFromCodedStream(&in));
-    in.PopLimit(limit);
-    bands.push_back(std::move(band));
-  }
-  return bands;
+  v1::BandList list;
+  EXPECT_TRUE(list.ParseFromString(body));
+  return {list.bands().begin(), list.bands().end()};
 }
 
 class CoreTest : public ::testing::Test {
