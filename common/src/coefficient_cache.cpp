@@ -657,7 +657,7 @@ Result<BandPtr> CoefficientCache::band(const ModelSource& source, int b, BandOri
 }
 
 Result<std::vector<BandPtr>> CoefficientCache::bands(const ModelSource& source, int from, int to,
-                                                     const BandProgress& progress) {
+                                                     const CacheProgress& progress) {
   if (from < 0 || to > kMaxSupportedBand || from > to) {
     return make_error(ErrorCode::kInvalidArgument, "coefficient cache: band range " + std::to_string(from) + ".." +
                                                        std::to_string(to) + " invalid (0 <= from <= to <= " +

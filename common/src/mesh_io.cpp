@@ -1396,6 +1396,13 @@ Result<TriangleMesh> read_mesh(const std::filesystem::path& path, const MeshLimi
   return parse_mesh(bytes, format_from_extension(path), name, limits);
 }
 
+Result<std::string> encode_mesh(const TriangleMesh& mesh, MeshFormat format, bool as_float) {
+  if (format == MeshFormat::kPly) return ply_bytes(mesh, as_float);
+  if (format == MeshFormat::kObj) return obj_bytes(mesh);
+  return make_error(ErrorCode::kInvalidArgument,
+                    std::string("cannot encode a mesh as ") + to_string(format) + " (use ply or obj)");
+}
+
 Result<bool> write_mesh(const TriangleMesh& mesh, const std::filesystem::path& path, bool as_float) {
   const MeshFormat format = format_from_extension(path);
   if (format == MeshFormat::kPly) return write_atomically(path, ply_bytes(mesh, as_float));

@@ -80,7 +80,7 @@ Result<bool> check_bands(const ModelBands& bands) {
 }
 
 Result<ModelBands> compute_bands(const TriangleMesh& solid, const ModelFrame& frame, int max_band,
-                                 const EvalOptions& options, const BandProgress& progress) {
+                                 const EvalOptions& options, const ComputeProgress& progress) {
   if (max_band < 0 || max_band > kMaxSupportedBand) {
     return make_error(ErrorCode::kInvalidArgument, "bands: band " + std::to_string(max_band) +
                                                        " outside 0.." + std::to_string(kMaxSupportedBand));

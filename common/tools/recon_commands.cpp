@@ -146,7 +146,7 @@ Result<ModelBands> bands_of(const TriangleMesh& mesh, int band, int threads, boo
   auto frame = ModelFrame::around(bounding_box(mesh));
   if (!frame) return frame.error();
   const Clock::time_point start = Clock::now();
-  BandProgress report;
+  ComputeProgress report;
   if (progress) {
     report = [band](int b, std::size_t values, double seconds) {
       std::fprintf(stderr, "chihat: band %d/%d: %zu coefficients, %.3f s\n", b, band, values, seconds);

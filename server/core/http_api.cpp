@@ -15,6 +15,8 @@
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_edit.hpp"
 #include "chihat/common/mesh_io.hpp"
+#include "chihat/common/reconstruction.hpp"
+#include "chihat/common/transfer.hpp"
 #include "core/band_formats.hpp"
 #include "core/wire.hpp"
 
@@ -700,6 +702,158 @@ Response preflight(const Service& service, const Request& request) {
   return r;
 }
 
+// Bands 0..to of a whole model, from the cache (computed on a miss), as reconstruction input.
+Result<ModelBands> model_bands(Service& service, const Model& model, int to) {
+  ModelBands out{model.source.frame, {}};
+  out.bands.reserve(static_cast<std::size_t>(to + 1));
+  for (int b = 0; b <= to; ++b) {
+    if (!service.ready()) return make_error(ErrorCode::kInternal, "server is shutting down");
+    auto band = service.band(model, model.source, b);
+    if (!band) return band.error();
+    out.bands.push_back((*band)->values);
+  }
+  return out;
+}
+
+// The reconstructed mesh as the response body: binary PLY (double) or OBJ.
+Response mesh_response(Service& service, const Request& request, const TriangleMesh& mesh, MeshFormat format,
+                       const std::string& filename) {
+  auto bytes = encode_mesh(mesh, format);
+  if (!bytes) return from_error(service, request, bytes.error());
+  Response r = make_response(service, request, http::status::ok, std::move(*bytes),
+                             format == MeshFormat::kObj ? "model/obj" : "application/octet-stream");
+  r.set(http::field::content_disposition, "attachment; filename=\"" + filename + "\"");
+  return r;
+}
+
+Result<MeshFormat> mesh_format_parameter(const std::string* text) {
+  if (!text || *text == "ply") return MeshFormat::kPly;
+  if (*text == "obj") return MeshFormat::kObj;
+  return make_error(ErrorCode::kInvalidArgument, "format must be ply or obj");
+}
+
+// GET /v1/models/{id}/filtered?cutoff=B[&window=lanczos|gaussian|none][&format=ply|obj]: the
+// low-pass filtered solid (bands 0..B, windowed, reconstructed). Its bytes depend only on the
+// content and the parameters, so it carries a strong ETag like the bands.
+Response get_filtered(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
+  if (auto unknown = unknown_parameter(target, {"cutoff", "window", "format"})) {
+    return error_response(service, request, http::status::bad_request, error_code::kInvalidArgument,
+                          "unknown query parameter '" + unknown->substr(0, 32) + "'");
+  }
+  int cutoff = -1;
+  const std::string* cutoff_text = query_value(target, "cutoff");
+  if (!cutoff_text || !parse_int(*cutoff_text, cutoff) || cutoff < 0) {
+    return error_response(service, request, http::status::bad_request, error_code::kInvalidArgument,
+                          "cutoff must be a band index >= 0");
+  }
+  if (cutoff > service.limits().max_band) {
+    return error_response(service, request, http::status::bad_request, error_code::kLimit,
+                          "cutoff " + std::to_string(cutoff) + " above this server's max_band " +
+                              std::to_string(service.limits().max_band));
+  }
+  ReconstructOptions options;
+  options.band = cutoff;
+  if (const std::string* w = query_value(target, "window")) {
+    auto window = parse_window(*w);
+    if (!window) return from_error(service, request, window.error());
+    options.window = *window;
+  }
+  auto format = mesh_format_parameter(query_value(target, "format"));
+  if (!format) return from_error(service, request, format.error());
+  const std::string etag = "\"" +
+                           sha1_hex("chihat-http-filtered v1 " + model_key(model->source).text() +
+                                    " cutoff=" + std::to_string(cutoff) + " window=" + to_string(options.window) +
+                                    " format=" + to_string(*format)) +
+                           "\"";
+  if (etag_matches(field(request, http::field::if_none_match), etag)) {
+    Response r{http::status::not_modified, request.version()};
+    set_common_headers(service, request, r);
+    r.set(http::field::etag, etag);
+    r.keep_alive(request.keep_alive());
+    return r;
+  }
+  auto bands = model_bands(service, *model, cutoff);
+  if (!bands) return from_error(service, request, bands.error());
+  auto lod = reconstruct(*bands, options);
+  if (!lod) return from_error(service, request, lod.error());
+  Response r = mesh_response(service, request, lod->mesh, *format,
+                             model->id + "-filtered-" + std::to_string(cutoff) + "." + to_string(*format));
+  r.set(http::field::etag, etag);
+  r.set(http::field::cache_control, kRevalidateCacheControl);
+  return r;
+}
+
+// POST /v1/transfer with {"source": id, "target": id, "from_band": B0, "to_band": B1, "gain": G,
+// "window": …, "format": "ply"|"obj"}: the target's bands plus G times the source's bands
+// B0..B1 (each in its own frame: the source scaled into the target's cube), reconstructed.
+Response post_transfer(Service& service, const Request& request) {
+  const json doc = json::parse(request.body(), nullptr, /*allow_exceptions=*/false);
+  auto bad = [&](const std::string& message) {
+    return error_response(service, request, http::status::bad_request, error_code::kInvalidArgument,
+                          "transfer: " + message);
+  };
+  if (doc.is_discarded() || !doc.is_object()) return bad("body must be a JSON object");
+  for (const auto& [key, value] : doc.items()) {
+    static const char* const kKnown[] = {"source", "target", "from_band", "to_band", "gain", "window", "format"};
+    if (std::find_if(std::begin(kKnown), std::end(kKnown), [&](const char* k) { return key == k; }) ==
+        std::end(kKnown)) {
+      return bad("unknown field '" + key.substr(0, 32) + "'");
+    }
+  }
+  if (!doc.contains("source") || !doc["source"].is_string() || !doc.contains("target") || !doc["target"].is_string()) {
+    return bad("source and target must be model ids");
+  }
+  auto band_field = [&](const char* name, int fallback, int& out) {
+    if (!doc.contains(name)) return (out = fallback), true;
+    if (!doc[name].is_number_integer()) return false;
+    const auto v = doc[name].get<std::int64_t>();
+    if (v < 0 || v > service.limits().max_band) return false;
+    out = static_cast<int>(v);
+    return true;
+  };
+  int from_band = 0, to_band = 0;
+  if (!band_field("from_band", -1, from_band) || from_band < 0) {
+    return bad("from_band must be a band index in 0.." + std::to_string(service.limits().max_band));
+  }
+  if (!band_field("to_band", from_band, to_band) || to_band < from_band) {
+    return bad("to_band must be a band index in from_band.." + std::to_string(service.limits().max_band));
+  }
+  double gain = 1.0;
+  if (doc.contains("gain")) {
+    if (!doc["gain"].is_number() || !std::isfinite(doc["gain"].get<double>())) return bad("gain must be a number");
+    gain = doc["gain"].get<double>();
+  }
+  ReconstructOptions options;
+  options.band = to_band;
+  if (doc.contains("window")) {
+    if (!doc["window"].is_string()) return bad("window must be a string");
+    auto window = parse_window(doc["window"].get<std::string>());
+    if (!window) return from_error(service, request, window.error());
+    options.window = *window;
+  }
+  const std::string format_text = doc.contains("format") && doc["format"].is_string() ? doc["format"].get<std::string>() : "ply";
+  auto format = mesh_format_parameter(&format_text);
+  if (!format) return from_error(service, request, format.error());
+  ModelPtr source = service.catalog().find(doc["source"].get<std::string>());
+  ModelPtr target_model = service.catalog().find(doc["target"].get<std::string>());
+  if (!source || !target_model) {
+    return error_response(service, request, http::status::not_found, error_code::kNotFound,
+                          "transfer: no model '" + (source ? doc["target"] : doc["source"]).get<std::string>() + "'");
+  }
+  auto source_bands = model_bands(service, *source, to_band);
+  if (!source_bands) return from_error(service, request, source_bands.error());
+  auto target_bands = model_bands(service, *target_model, to_band);
+  if (!target_bands) return from_error(service, request, target_bands.error());
+  auto combined = transfer_bands(*target_bands, *source_bands, from_band, to_band, gain);
+  if (!combined) return from_error(service, request, combined.error());
+  auto lod = reconstruct(*combined, options);
+  if (!lod) return from_error(service, request, lod.error());
+  Response r = mesh_response(service, request, lod->mesh, *format,
+                             target_model->id + "-from-" + source->id + "." + to_string(*format));
+  r.set(http::field::cache_control, "no-store");
+  return r;
+}
+
 Response route(Service& service, const Request& request, const Target& target) {
   const auto& s = target.segments;
   const http::verb method = request.method();
@@ -726,6 +880,10 @@ Response route(Service& service, const Request& request, const Target& target) {
                                 "this endpoint is a WebSocket (subprotocol chihat.v1)");
     r.set(http::field::upgrade, "websocket");
     return r;
+  }
+  if (s.size() == 2 && s[1] == "transfer") {
+    if (method != http::verb::post) return method_not_allowed(service, request, "POST");
+    return post_transfer(service, request);
   }
   if (s[1] != "models" || s.size() > 4) {
     return error_response(service, request, http::status::not_found, error_code::kNotFound, "no such endpoint");
@@ -774,6 +932,7 @@ Response route(Service& service, const Request& request, const Target& target) {
   }
   if (s[3] == "bands") return get_bands(service, request, target, model);
   if (s[3] == "coefficient") return get_coefficient(service, request, target, model);
+  if (s[3] == "filtered") return get_filtered(service, request, target, model);
   return error_response(service, request, http::status::not_found, error_code::kNotFound, "no such endpoint");
 }
 
@@ -830,7 +989,7 @@ bool needs_computation_thread(const Request& request) {
   auto ends_with = [&](std::string_view suffix) {
     return path.size() >= suffix.size() && path.substr(path.size() - suffix.size()) == suffix;
   };
-  return ends_with("/bands") || ends_with("/coefficient");
+  return ends_with("/bands") || ends_with("/coefficient") || ends_with("/filtered") || path == "/v1/transfer";
 }
 
 Response handle_request(Service& service, const Request& request, const RequestContext& /*context*/) {

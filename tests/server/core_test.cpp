@@ -9,8 +9,12 @@
 #include <nlohmann/json.hpp>
 
 #include "chihat/common/band_codec.hpp"
+#include "chihat/common/bands.hpp"
+#include "chihat/common/exact_frame_engine.hpp"
+#include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_edit.hpp"
 #include "chihat/common/mesh_io.hpp"
+#include "chihat/common/reconstruction.hpp"
 #include "chihat/common/selection.hpp"
 #include "core/band_formats.hpp"
 #include "core/http_api.hpp"
@@ -522,6 +526,68 @@ TEST_F(CoreTest, UpgradeChecks) {
   EXPECT_FALSE(check_upgrade(*service_, up).has_value());
   up.target("/elsewhere");
   EXPECT_EQ(check_upgrade(*service_, up)->result(), http::status::not_found);
+}
+
+TEST_F(CoreTest, FilteredModelIsTheReconstructionAtTheCutoff) {
+  const Response r = get("/v1/models/icosphere2/filtered?cutoff=8&format=ply");
+  ASSERT_EQ(r.result(), http::status::ok) << r.body();
+  EXPECT_EQ(r[http::field::content_type], "application/octet-stream");
+  auto mesh = parse_mesh(r.body(), MeshFormat::kPly, "filtered");
+  ASSERT_TRUE(mesh.ok()) << mesh.error().message;
+  auto solid = make_solid(*mesh, "filtered");
+  ASSERT_TRUE(solid.ok()) << solid.error().message;  // closed, outward
+  // A band-8 sphere keeps its volume to a few percent (icosphere2 volume ~4.1).
+  const SolidMesh original = test::load_reference("icosphere2.off");
+  EXPECT_NEAR(solid->report.volume, original.report.volume, 0.05 * original.report.volume);
+  // Same bytes as the library's own reconstruction of the same bands.
+  ModelPtr model = service_->catalog().find("icosphere2");
+  ASSERT_TRUE(model);
+  ModelBands bands{model->source.frame, {}};
+  const ExactFrameEngine engine(*model->mesh, model->source.frame, 8);
+  for (int b = 0; b <= 8; ++b) bands.bands.push_back(engine.coefficients(band_wavenumbers(b)));
+  ReconstructOptions options;
+  options.band = 8;
+  auto lod = reconstruct(bands, options);
+  ASSERT_TRUE(lod.ok());
+  EXPECT_EQ(*encode_mesh(lod->mesh, MeshFormat::kPly), r.body());
+  // ETag round trip, OBJ, and the errors.
+  const Response again = get("/v1/models/icosphere2/filtered?cutoff=8&format=ply",
+                             {{http::field::if_none_match, std::string(r[http::field::etag])}});
+  EXPECT_EQ(again.result(), http::status::not_modified);
+  const Response obj = get("/v1/models/icosphere2/filtered?cutoff=4&format=obj&window=gaussian");
+  ASSERT_EQ(obj.result(), http::status::ok);
+  EXPECT_EQ(obj[http::field::content_type], "model/obj");
+  EXPECT_TRUE(parse_mesh(obj.body(), MeshFormat::kObj, "obj").ok());
+  expect_error(get("/v1/models/icosphere2/filtered"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/icosphere2/filtered?cutoff=9999"), http::status::bad_request, "limit_exceeded");
+  expect_error(get("/v1/models/icosphere2/filtered?cutoff=4&format=stl"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/icosphere2/filtered?cutoff=4&window=boxcar"), http::status::bad_request, "invalid_argument");
+  expect_error(get("/v1/models/nosuch/filtered?cutoff=4"), http::status::not_found, "not_found");
+}
+
+TEST_F(CoreTest, TransferAddsTheSourceBandsToTheTarget) {
+  auto post = [&](const std::string& body) {
+    Request r = make_request(http::verb::post, "/v1/transfer", body);
+    return handle_request(*service_, r, {"127.0.0.1"});
+  };
+  const Response zero = post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "to_band": 6, "gain": 0})");
+  ASSERT_EQ(zero.result(), http::status::ok) << zero.body();
+  const Response own = get("/v1/models/icosphere2/filtered?cutoff=6");
+  ASSERT_EQ(own.result(), http::status::ok);
+  EXPECT_EQ(zero.body(), own.body()) << "gain 0 is the target's own reconstruction";
+  const Response some = post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "to_band": 6, "gain": 1, "format": "obj"})");
+  ASSERT_EQ(some.result(), http::status::ok) << some.body();
+  EXPECT_NE(some.body(), own.body());
+  EXPECT_TRUE(parse_mesh(some.body(), MeshFormat::kObj, "transfer").ok());
+  expect_error(post("not json"), http::status::bad_request, "invalid_argument");
+  expect_error(post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "colour": 1})"),
+               http::status::bad_request, "invalid_argument");
+  expect_error(post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 5, "to_band": 2})"),
+               http::status::bad_request, "invalid_argument");
+  expect_error(post(R"({"source": "nosuch", "target": "icosphere2", "from_band": 1})"), http::status::not_found,
+               "not_found");
+  Request get_transfer = make_request(http::verb::get, "/v1/transfer");
+  EXPECT_EQ(handle_request(*service_, get_transfer, {"127.0.0.1"}).result(), http::status::method_not_allowed);
 }
 
 }  // namespace

@@ -133,7 +133,7 @@ struct CacheStats {
 };
 
 // Called once per band as it becomes available, in increasing band order, on the calling thread.
-using BandProgress = std::function<void(int band, BandOrigin origin)>;
+using CacheProgress = std::function<void(int band, BandOrigin origin)>;
 
 class CoefficientCache {
  public:
@@ -149,7 +149,7 @@ class CoefficientCache {
   Result<BandPtr> band(const ModelSource& source, int b, BandOrigin* origin = nullptr);
   // Bands from..to inclusive; only the missing ones are computed, sharing one ExactTransform.
   Result<std::vector<BandPtr>> bands(const ModelSource& source, int from, int to,
-                                     const BandProgress& progress = {});
+                                     const CacheProgress& progress = {});
   // Stores values obtained elsewhere (an incremental update, mesh_edit.hpp) under `key`, in
   // memory and on disk. kInvalidArgument when the band or the value count is wrong.
   Result<bool> put(const ModelKey& key, BandPtr values);

@@ -49,4 +49,7 @@ Result<TriangleMesh> read_mesh(const std::filesystem::path& path, const MeshLimi
 Result<bool> write_mesh(const TriangleMesh& mesh, const std::filesystem::path& path,
                         bool as_float = false);
 
+// The bytes write_mesh would write, for kPly or kObj (kInvalidArgument otherwise). O(V + T).
+Result<std::string> encode_mesh(const TriangleMesh& mesh, MeshFormat format, bool as_float = false);
+
 }  // namespace chihat

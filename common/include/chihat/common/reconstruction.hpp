@@ -68,13 +68,13 @@ struct ModelBands {
 Result<bool> check_bands(const ModelBands& bands);
 
 // Called after each band: the band, its value count and the seconds it took.
-using BandProgress = std::function<void(int band, std::size_t values, double seconds)>;
+using ComputeProgress = std::function<void(int band, std::size_t values, double seconds)>;
 
 // Bands 0..max_band of `solid` (a closed, outward solid: make_solid) in `frame`, with
 // ExactFrameEngine, one band at a time. kInvalidArgument for max_band outside
 // 0..kMaxSupportedBand. O(T·C) (~15–50 ns per triangle·coefficient per core), parallel per band.
 Result<ModelBands> compute_bands(const TriangleMesh& solid, const ModelFrame& frame, int max_band,
-                                 const EvalOptions& options = {}, const BandProgress& progress = {});
+                                 const EvalOptions& options = {}, const ComputeProgress& progress = {});
 
 // Σ |c_k|² over the stored representatives of bands from..to (inclusive, clamped to the bands
 // present): the band energy used to compare spectra. O(C).
