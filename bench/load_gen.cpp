@@ -238,6 +238,23 @@ Row measure(const Options& options, int n) {
   return row;
 }
 
+// Resident and peak resident memory of a local process in MiB (VmRSS, VmHWM of /proc/PID/status);
+// {-1, -1} when it is not ours to read (a --connect run).
+std::pair<double, double> server_memory_mib(pid_t pid) {
+  if (pid <= 0) return {-1, -1};
+  std::FILE* f = std::fopen(("/proc/" + std::to_string(pid) + "/status").c_str(), "r");
+  if (!f) return {-1, -1};
+  double rss = -1, hwm = -1;
+  char line[256];
+  while (std::fgets(line, sizeof line, f)) {
+    long kb = 0;
+    if (std::sscanf(line, "VmRSS: %ld kB", &kb) == 1) rss = kb / 1024.0;
+    if (std::sscanf(line, "VmHWM: %ld kB", &kb) == 1) hwm = kb / 1024.0;
+  }
+  std::fclose(f);
+  return {rss, hwm};
+}
+
 // Starts chihat-server on port 0 and returns its pid and port (read from its one stdout line).
 pid_t spawn_server(const Options& options, const std::string& models, int max_streams, std::string& port) {
   int out[2];
@@ -349,17 +366,18 @@ int main(int argc, char** argv) {
   const auto warm = measure(options, 1);
   std::printf("warm-up (computing): first band %.1f ms, whole range %.2f s, %d error(s)\n\n", warm.ttfb_median,
               warm.wall_s, warm.errors);
-  std::printf("| streams | first band median (ms) | first band p99 (ms) | bands/s | MB/s | errors | wall (s) |\n");
-  std::printf("|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| streams | first band median (ms) | first band p99 (ms) | bands/s | MB/s | errors | wall (s) | server RSS / peak (MiB) |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (int n : options.streams) {
     if (static_cast<rlim_t>(2 * n + 64) > fds.rlim_cur) {
-      std::printf("| %d | skipped: needs ~%d descriptors, limit %llu | | | | | |\n", n, 2 * n + 64,
+      std::printf("| %d | skipped: needs ~%d descriptors, limit %llu | | | | | | |\n", n, 2 * n + 64,
                   static_cast<unsigned long long>(fds.rlim_cur));
       continue;
     }
     const Row row = measure(options, n);
-    std::printf("| %d | %.2f | %.2f | %.0f | %.1f | %d | %.2f |\n", row.streams, row.ttfb_median, row.ttfb_p99,
-                row.bands_per_s, row.bytes_per_s / 1e6, row.errors, row.wall_s);
+    const auto [rss, peak] = server_memory_mib(server);
+    std::printf("| %d | %.2f | %.2f | %.0f | %.1f | %d | %.2f | %.0f / %.0f |\n", row.streams, row.ttfb_median,
+                row.ttfb_p99, row.bands_per_s, row.bytes_per_s / 1e6, row.errors, row.wall_s, rss, peak);
     std::fflush(stdout);
   }
   if (server > 0) {
