@@ -3,6 +3,7 @@ add_library(chihat_common
   src/result.cpp
   src/mesh.cpp
   src/mesh_io.cpp
+  src/atomic_file.cpp
   src/mesh_check.cpp
   src/divided_difference.cpp
   src/exact_transform.cpp

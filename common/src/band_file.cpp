@@ -1,8 +1,5 @@
 #include "chihat/common/band_file.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <bit>
 #include <cerrno>
 #include <cmath>
@@ -10,6 +7,7 @@
 #include <fstream>
 #include <system_error>
 
+#include "chihat/common/atomic_file.hpp"
 #include "chihat/common/bands.hpp"
 #include "chihat/common/content_hash.hpp"
 
@@ -44,40 +42,6 @@ std::uint64_t get_le(std::string_view bytes, std::size_t offset, int size) {
   return v;
 }
 
-std::string errno_text(int error_number) { return std::generic_category().message(error_number); }
-
-Result<bool> write_atomically(const std::filesystem::path& path, std::string_view contents) {
-  const std::string name = path.string();
-  const std::string temporary = name + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return make_error(ErrorCode::kIo, name + ": cannot create " + temporary + ": " + errno_text(errno));
-  const auto fail = [&](const char* what) -> Result<bool> {
-    const int saved = errno;
-    ::close(fd);
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": " + what + " " + temporary + ": " + errno_text(saved));
-  };
-  for (std::size_t written = 0; written < contents.size();) {
-    const ssize_t n = ::write(fd, contents.data() + written, contents.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return fail("cannot write");
-    }
-    written += static_cast<std::size_t>(n);
-  }
-  if (::fsync(fd) != 0) return fail("cannot sync");
-  if (::close(fd) != 0) {
-    const int saved = errno;
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": cannot close " + temporary + ": " + errno_text(saved));
-  }
-  if (::rename(temporary.c_str(), name.c_str()) != 0) {
-    const int saved = errno;
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": cannot rename " + temporary + ": " + errno_text(saved));
-  }
-  return true;
-}
 
 // Bytes of a file holding bands 0..count−1: O(count²) through cumulative_size, not a sum of
 // band_size calls (O(count³) for the largest files).
@@ -199,7 +163,7 @@ Result<ModelBands> decode_band_file(std::string_view bytes, std::string_view nam
 Result<bool> save_bands(const ModelBands& bands, const std::filesystem::path& path, BandEncoding encoding) {
   auto bytes = encode_band_file(bands, encoding);
   if (!bytes) return make_error(bytes.error().code, path.string() + ": " + bytes.error().message);
-  return write_atomically(path, *bytes);
+  return write_file_atomically(path, *bytes);
 }
 
 Result<ModelBands> load_bands(const std::filesystem::path& path) {

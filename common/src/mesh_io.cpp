@@ -1,8 +1,5 @@
 #include "chihat/common/mesh_io.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -21,6 +18,8 @@
 #include <system_error>
 #include <utility>
 #include <vector>
+
+#include "chihat/common/atomic_file.hpp"
 
 namespace chihat {
 namespace {
@@ -1267,48 +1266,6 @@ std::string obj_bytes(const TriangleMesh& mesh) {
 
 std::string errno_text(int error_number) { return std::generic_category().message(error_number); }
 
-// Writes to a temporary file in the target directory, syncs it and renames it over the target, so
-// readers see either the old file or the complete new one.
-Result<bool> write_atomically(const std::filesystem::path& path, std::string_view contents) {
-  const std::string name = path.string();
-  const std::string temporary = name + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return make_error(ErrorCode::kIo, name + ": cannot create " + temporary + ": " + errno_text(errno));
-  const auto fail = [&](const char* what) -> Result<bool> {
-    const int saved = errno;
-    ::close(fd);
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": " + what + " " + temporary + ": " + errno_text(saved));
-  };
-  for (std::size_t written = 0; written < contents.size();) {
-    const ssize_t n = ::write(fd, contents.data() + written, contents.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return fail("cannot write");
-    }
-    written += static_cast<std::size_t>(n);
-  }
-  if (::fsync(fd) != 0) return fail("cannot sync");
-  if (::close(fd) != 0) {
-    const int saved = errno;
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": cannot close " + temporary + ": " + errno_text(saved));
-  }
-  if (::rename(temporary.c_str(), name.c_str()) != 0) {
-    const int saved = errno;
-    ::unlink(temporary.c_str());
-    return make_error(ErrorCode::kIo, name + ": cannot rename " + temporary + ": " + errno_text(saved));
-  }
-  // Make the rename itself durable; failure here leaves a correct file, so it is not an error.
-  std::filesystem::path directory = path.parent_path();
-  if (directory.empty()) directory = ".";
-  if (const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dir_fd >= 0) {
-    ::fsync(dir_fd);
-    ::close(dir_fd);
-  }
-  return true;
-}
-
 }  // namespace
 
 MeshFormat format_from_extension(const std::filesystem::path& path) {
@@ -1405,8 +1362,8 @@ Result<std::string> encode_mesh(const TriangleMesh& mesh, MeshFormat format, boo
 
 Result<bool> write_mesh(const TriangleMesh& mesh, const std::filesystem::path& path, bool as_float) {
   const MeshFormat format = format_from_extension(path);
-  if (format == MeshFormat::kPly) return write_atomically(path, ply_bytes(mesh, as_float));
-  if (format == MeshFormat::kObj) return write_atomically(path, obj_bytes(mesh));
+  if (format == MeshFormat::kPly) return write_file_atomically(path, ply_bytes(mesh, as_float));
+  if (format == MeshFormat::kObj) return write_file_atomically(path, obj_bytes(mesh));
   return make_error(ErrorCode::kInvalidArgument,
                     path.string() + ": unsupported output format (use .ply or .obj)");
 }
