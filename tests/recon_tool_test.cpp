@@ -15,24 +15,6 @@
 namespace chihat {
 namespace {
 
-struct ToolRun {
-  int status = -1;
-  std::string out;
-};
-
-ToolRun run_tool(const std::string& args) {
-  const std::string command = std::string(CHIHAT_TOOL_PATH) + " " + args + " 2>&1";
-  ToolRun r;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
 std::string ref(const char* name) { return (test::data_dir() / "reference" / name).string(); }
 
 std::string temp(const std::string& name) {
@@ -49,23 +31,23 @@ double figure(const std::string& out, const std::string& key) {
 
 TEST(ReconstructionTool, HelpOnEveryCommand) {
   for (const char* args : {"bands --help", "reconstruct --help", "filter --help", "transfer --help"}) {
-    const ToolRun r = run_tool(args);
+    const test::ToolRun r = test::run_tool(args);
     EXPECT_EQ(r.status, 0) << args;
     EXPECT_NE(r.out.find("Usage"), std::string::npos) << r.out;
   }
-  EXPECT_NE(run_tool("--help").out.find("reconstruct"), std::string::npos);
+  EXPECT_NE(test::run_tool("--help").out.find("reconstruct"), std::string::npos);
 }
 
 TEST(ReconstructionTool, BandsThenReconstructWithComparison) {
   const std::string file = temp("sphere.chb"), out = temp("sphere.ply");
-  const ToolRun bands = run_tool("bands " + ref("icosphere2.off") + " --to 10 -o " + file);
+  const test::ToolRun bands = test::run_tool("bands " + ref("icosphere2.off") + " --to 10 -o " + file);
   ASSERT_EQ(bands.status, 0) << bands.out;
   EXPECT_NE(bands.out.find("chihat: band 10/10:"), std::string::npos) << bands.out;  // progress per band
   auto loaded = load_bands(file);
   ASSERT_TRUE(loaded.ok()) << loaded.error().message;
   EXPECT_EQ(loaded->max_band(), 10);
 
-  const ToolRun r = run_tool("reconstruct --bands-file " + file + " --band 10 -o " + out + " --compare " +
+  const test::ToolRun r = test::run_tool("reconstruct --bands-file " + file + " --band 10 -o " + out + " --compare " +
                              ref("icosphere2.off"));
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_LT(figure(r.out, "hausdorff"), 0.006) << r.out;
@@ -76,7 +58,7 @@ TEST(ReconstructionTool, BandsThenReconstructWithComparison) {
   EXPECT_FALSE(mesh->report.flipped);
 
   // A band the file does not hold.
-  const ToolRun high = run_tool("reconstruct --bands-file " + file + " --band 11 -o " + out);
+  const test::ToolRun high = test::run_tool("reconstruct --bands-file " + file + " --band 11 -o " + out);
   EXPECT_EQ(high.status, 1);
   EXPECT_NE(high.out.find(file + ": holds bands 0..10"), std::string::npos) << high.out;
   // A damaged file.
@@ -85,7 +67,7 @@ TEST(ReconstructionTool, BandsThenReconstructWithComparison) {
     f.seekp(200);
     f.put('\x55');
   }
-  const ToolRun damaged = run_tool("reconstruct --bands-file " + file + " --band 4 -o " + out);
+  const test::ToolRun damaged = test::run_tool("reconstruct --bands-file " + file + " --band 4 -o " + out);
   EXPECT_EQ(damaged.status, 1);
   EXPECT_NE(damaged.out.find(file + ": checksum mismatch"), std::string::npos) << damaged.out;
   std::filesystem::remove(file);
@@ -94,11 +76,11 @@ TEST(ReconstructionTool, BandsThenReconstructWithComparison) {
 
 TEST(ReconstructionTool, ReconstructAndFilterFromAMesh) {
   const std::string out = temp("torus.obj");
-  const ToolRun r = run_tool("reconstruct " + ref("torus-32x16.off") + " --band 8 --window gaussian -o " + out);
+  const test::ToolRun r = test::run_tool("reconstruct " + ref("torus-32x16.off") + " --band 8 --window gaussian -o " + out);
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("window gaussian"), std::string::npos) << r.out;
   EXPECT_TRUE(load_solid(out).ok());
-  const ToolRun f = run_tool("filter " + ref("torus-32x16.off") + " --cutoff 8 -o " + out);
+  const test::ToolRun f = test::run_tool("filter " + ref("torus-32x16.off") + " --cutoff 8 -o " + out);
   ASSERT_EQ(f.status, 0) << f.out;
   EXPECT_LT(figure(f.out, "hausdorff"), 0.02) << f.out;  // filter compares with its input
   auto filtered = load_solid(out);
@@ -109,12 +91,12 @@ TEST(ReconstructionTool, ReconstructAndFilterFromAMesh) {
 
 TEST(ReconstructionTool, Transfer) {
   const std::string out = temp("transfer.ply");
-  const ToolRun r = run_tool("transfer --source " + ref("knight-1k.ply") + " --target " + ref("icosphere2.off") +
+  const test::ToolRun r = test::run_tool("transfer --source " + ref("knight-1k.ply") + " --target " + ref("icosphere2.off") +
                              " --from-band 4 --to-band 8 --gain 1.5 -o " + out);
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("placement fit"), std::string::npos) << r.out;
   EXPECT_TRUE(load_solid(out).ok());
-  const ToolRun as_given = run_tool("transfer --source " + ref("unit-cube.off") + " --target " +
+  const test::ToolRun as_given = test::run_tool("transfer --source " + ref("unit-cube.off") + " --target " +
                                     ref("icosphere2.off") + " --from-band 2 --to-band 4 --placement as-given -o " + out);
   EXPECT_EQ(as_given.status, 1) << as_given.out;  // the cube lies outside the sphere's period cube
   EXPECT_NE(as_given.out.find("period cube"), std::string::npos) << as_given.out;
@@ -148,7 +130,7 @@ TEST(ReconstructionTool, UsageAndInputErrors) {
       {"filter " + ref("unit-cube.off") + " --cutoff 4", -2, "--output"},
   };
   for (const Case& c : cases) {
-    const ToolRun r = run_tool(c.args);
+    const test::ToolRun r = test::run_tool(c.args);
     if (c.status > 0) {
       EXPECT_EQ(r.status, c.status) << c.args << "\n" << r.out;
     } else {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <sys/wait.h>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -73,6 +74,28 @@ TriangleMesh map_vertices(TriangleMesh m, F f) {
   for (auto& v : m.vertices) v = f(v);
   return m;
 }
+
+// The chihat tool (CHIHAT_TOOL_PATH, defined for test targets that use it) run as a separate
+// process: exit status and combined stdout + stderr.
+struct ToolRun {
+  int status = -1;
+  std::string out;
+};
+
+#ifdef CHIHAT_TOOL_PATH
+inline ToolRun run_tool(const std::string& args) {
+  const std::string command = std::string(CHIHAT_TOOL_PATH) + " " + args + " 2>&1";
+  ToolRun r;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (!pipe) return r;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
+  const int status = pclose(pipe);
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+#endif
 
 struct ReferenceVector {
   std::string mesh;
