@@ -38,3 +38,13 @@ if(TARGET chihat-server)
   add_dependencies(load_gen chihat-server)
 
 endif()
+
+# The full-spectrum engine against the paper's per-tetrahedron formula, voxels + FFT and the
+
+# exact engine (docs/PERFORMANCE.md). Uses FFTW directly for the voxel baseline.
+
+add_executable(spectrum_bench spectrum_bench.cpp)
+
+target_link_libraries(spectrum_bench PRIVATE chihat::common PkgConfig::FFTW3 chihat::warnings)
+
+target_compile_definitions(spectrum_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -11,6 +11,9 @@ add_library(chihat_common
   src/exact_frame_engine.cpp
   src/bands.cpp
   src/band_codec.cpp
+  src/triangle_quadrature.cpp
+  src/nufft.cpp
+  src/spectrum_engine.cpp
   src/content_hash.cpp
   src/selection.cpp
   src/coefficient_cache.cpp
