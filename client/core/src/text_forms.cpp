@@ -1,0 +1,230 @@
+// URL, selection and band-range text forms (stream_client.hpp). The selection grammar is the
+// server's query-parameter form (docs/server.md); it is parsed here again because client/ must
+// not depend on server/, and both sides are pinned by tests against the same strings.
+
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "chihat/client/stream_client.hpp"
+#include "chihat/common/bands.hpp"
+
+namespace chihat::client {
+
+namespace {
+
+Error invalid(std::string message) { return make_error(ErrorCode::kInvalidArgument, std::move(message)); }
+
+// Quoted excerpt for messages: hostile or mistyped input must not flood a one-line error.
+std::string quote(std::string_view text) {
+  constexpr std::size_t kMax = 80;
+  std::string out = "'";
+  out += text.substr(0, kMax);
+  if (text.size() > kMax) out += "...";
+  out += "'";
+  return out;
+}
+
+std::vector<std::string_view> split(std::string_view text, char sep) {
+  std::vector<std::string_view> parts;
+  if (text.empty()) return parts;
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t at = text.find(sep, start);
+    parts.push_back(text.substr(start, at == std::string_view::npos ? std::string_view::npos : at - start));
+    if (at == std::string_view::npos) break;
+    start = at + 1;
+  }
+  return parts;
+}
+
+bool parse_double(std::string_view s, double& out) {
+  if (s.empty()) return false;
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && ptr == end && std::isfinite(out);
+}
+
+template <class Int>
+bool parse_int(std::string_view s, Int& out) {
+  if (s.empty()) return false;
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && ptr == end;
+}
+
+Result<std::vector<double>> numbers(std::string_view kind, std::string_view body, std::size_t count) {
+  const auto parts = split(body, ',');
+  if (parts.size() != count) {
+    return invalid("selection " + std::string(kind) + ": expected " + std::to_string(count) + " numbers, got " +
+                   std::to_string(parts.size()));
+  }
+  std::vector<double> values(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    if (!parse_double(parts[i], values[i])) {
+      return invalid("selection " + std::string(kind) + ": " + quote(parts[i]) + " is not a finite number");
+    }
+  }
+  return values;
+}
+
+Result<Selection> parse_selection_unchecked(std::string_view text, std::size_t max_items) {
+  if (text.empty() || text == "all") return Selection::all();
+  const std::size_t colon = text.find(':');
+  if (colon == std::string_view::npos) {
+    return invalid("selection " + quote(text) + ": expected all, indices:..., box:..., sphere:... or frustum:...");
+  }
+  const std::string_view kind = text.substr(0, colon);
+  const std::string_view body = text.substr(colon + 1);
+  if (kind == "indices") {
+    const auto runs = split(body, ',');
+    if (runs.empty()) return invalid("selection indices: no index given");
+    if (runs.size() > max_items) {
+      return make_error(ErrorCode::kLimit, "selection indices: " + std::to_string(runs.size()) +
+                                               " runs, at most " + std::to_string(max_items) + " allowed");
+    }
+    std::vector<std::uint32_t> indices;
+    std::vector<IndexRange> ranges;
+    for (std::string_view run : runs) {
+      const std::size_t dots = run.find("..");
+      std::uint32_t a = 0, b = 0;
+      if (dots == std::string_view::npos) {
+        if (!parse_int(run, a)) return invalid("selection indices: " + quote(run) + " is not a triangle index");
+        indices.push_back(a);
+      } else if (!parse_int(run.substr(0, dots), a) || !parse_int(run.substr(dots + 2), b) || a >= b) {
+        return invalid("selection indices: " + quote(run) + " is not a run a..b with a < b");
+      } else {
+        ranges.push_back({a, b});
+      }
+    }
+    return Selection::indices(std::move(indices), std::move(ranges));
+  }
+  if (kind == "box") {
+    auto v = numbers(kind, body, 6);
+    if (!v) return v.error();
+    return Selection::box({(*v)[0], (*v)[1], (*v)[2]}, {(*v)[3], (*v)[4], (*v)[5]});
+  }
+  if (kind == "sphere") {
+    auto v = numbers(kind, body, 4);
+    if (!v) return v.error();
+    return Selection::sphere({(*v)[0], (*v)[1], (*v)[2]}, (*v)[3]);
+  }
+  if (kind == "frustum") {
+    std::string_view nums = body;
+    bool front = false;
+    if (const std::size_t at = body.rfind(",front="); at != std::string_view::npos) {
+      const std::string_view flag = body.substr(at + 7);
+      if (flag != "0" && flag != "1") return invalid("selection frustum: front must be 0 or 1, got " + quote(flag));
+      front = flag == "1";
+      nums = body.substr(0, at);
+    }
+    auto v = numbers(kind, nums, 13);
+    if (!v) return v.error();
+    FrustumSelection f;
+    f.eye = {(*v)[0], (*v)[1], (*v)[2]};
+    f.direction = {(*v)[3], (*v)[4], (*v)[5]};
+    f.up = {(*v)[6], (*v)[7], (*v)[8]};
+    f.fov_y_degrees = (*v)[9];
+    f.aspect = (*v)[10];
+    f.near = (*v)[11];
+    f.far = (*v)[12];
+    f.front_facing_only = front;
+    return Selection::frustum(f);
+  }
+  return invalid("selection: unknown kind " + quote(kind) + " (all, indices, box, sphere, frustum)");
+}
+
+}  // namespace
+
+std::string ServerUrl::text() const {
+  const bool v6 = host.find(':') != std::string::npos;
+  return "http://" + (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
+}
+
+Result<ServerUrl> parse_server_url(std::string_view url) {
+  const auto fail = [&](const std::string& why) { return invalid("URL " + quote(url) + ": " + why); };
+  const std::size_t sep = url.find("://");
+  if (sep == std::string_view::npos) return fail("expected ws://HOST:PORT or http://HOST:PORT");
+  std::string scheme(url.substr(0, sep));
+  for (char& c : scheme) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (scheme == "wss" || scheme == "https") return fail("TLS is not supported (use ws:// or http://)");
+  if (scheme != "ws" && scheme != "http") return fail("scheme must be ws or http, not " + quote(scheme));
+  std::string_view rest = url.substr(sep + 3);
+  const std::size_t path_at = rest.find_first_of("/?#");
+  std::string_view authority = rest.substr(0, path_at);
+  const std::string_view path = path_at == std::string_view::npos ? std::string_view() : rest.substr(path_at);
+  if (path.find_first_of("?#") != std::string_view::npos) return fail("queries and fragments are not allowed");
+  if (!path.empty() && path != "/" && path != "/v1/stream" && path != "/v1/stream/") {
+    return fail("path " + quote(path) + " is not the server's base (/ or /v1/stream)");
+  }
+  if (authority.find('@') != std::string_view::npos) return fail("user info is not supported");
+  ServerUrl out;
+  std::string_view port_text;
+  if (!authority.empty() && authority.front() == '[') {
+    const std::size_t close = authority.find(']');
+    if (close == std::string_view::npos) return fail("unterminated [IPv6] host");
+    out.host = std::string(authority.substr(1, close - 1));
+    const std::string_view after = authority.substr(close + 1);
+    if (!after.empty()) {
+      if (after.front() != ':') return fail("expected :PORT after the [IPv6] host");
+      port_text = after.substr(1);
+      if (port_text.empty()) return fail("empty port");
+    }
+  } else {
+    const std::size_t colon = authority.find(':');
+    out.host = std::string(authority.substr(0, colon));
+    if (colon != std::string_view::npos) {
+      port_text = authority.substr(colon + 1);
+      if (port_text.empty()) return fail("empty port");
+      if (port_text.find(':') != std::string_view::npos) return fail("IPv6 hosts need brackets: ws://[::1]:PORT");
+    }
+  }
+  if (out.host.empty()) return fail("empty host");
+  for (char c : out.host) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '.' || c == '_' || c == ':' || c == '%')) {
+      return fail("host " + quote(out.host) + " has a character that is not allowed in a host name");
+    }
+  }
+  if (!port_text.empty()) {
+    unsigned value = 0;
+    if (!parse_int(port_text, value) || value < 1 || value > 65535) {
+      return fail("port " + quote(port_text) + " is not a number in 1..65535");
+    }
+    out.port = static_cast<std::uint16_t>(value);
+  }
+  return out;
+}
+
+Result<Selection> parse_selection_text(std::string_view text, std::size_t max_items) {
+  auto selection = parse_selection_unchecked(text, max_items);
+  if (!selection) return selection;
+  SelectionOptions options;
+  options.max_indices = max_items;
+  if (auto ok = validate(*selection, options); !ok) return ok.error();
+  return selection;
+}
+
+Result<BandRange> parse_band_range(std::string_view text) {
+  const auto fail = [&](const std::string& why) { return invalid("bands " + quote(text) + ": " + why); };
+  const auto band = [&](std::string_view s, int& out) {
+    return parse_int(s, out) && out >= 0 && out <= kMaxSupportedBand;
+  };
+  BandRange range;
+  const std::size_t colon = text.find(':');
+  if (colon == std::string_view::npos) {
+    if (!band(text, range.last)) return fail("expected A:B, A: or B with bands in 0.." + std::to_string(kMaxSupportedBand));
+    return range;
+  }
+  if (!band(text.substr(0, colon), range.first)) {
+    return fail("first band is not an integer in 0.." + std::to_string(kMaxSupportedBand));
+  }
+  const std::string_view last = text.substr(colon + 1);
+  if (last.empty()) return range;  // to the model's max band
+  if (!band(last, range.last)) return fail("last band is not an integer in 0.." + std::to_string(kMaxSupportedBand));
+  if (range.first > range.last) return fail("first band above the last");
+  return range;
+}
+
+}  // namespace chihat::client
