@@ -75,5 +75,15 @@ TEST(Tool, InvalidInputGivesOneLineAndExitOne) {
   EXPECT_NE(usage.out.find("'x'"), std::string::npos) << usage.out;
 }
 
+// CLI11 has its own exit codes (105, 106, 109, ...); the tool promises 2 for every usage error.
+TEST(Tool, EveryUsageErrorExitsTwo) {
+  for (const char* args : {"--no-such-flag", "info", "eval " /* missing MESH */, "frobnicate x",
+                           "eval x.off --threads -3", "reconstruct --band"}) {
+    const test::ToolRun r = test::run_tool(args);
+    EXPECT_EQ(r.status, 2) << args << ": " << r.out;
+    EXPECT_FALSE(r.out.empty()) << args;
+  }
+}
+
 }  // namespace
 }  // namespace chihat
