@@ -18,18 +18,8 @@
 namespace chihat {
 namespace {
 
-TriangleMesh reference_mesh(const char* name) {
-  auto solid = load_solid(test::data_dir() / "reference" / name);
-  EXPECT_TRUE(solid.ok()) << name;
-  return solid ? solid->mesh : TriangleMesh{};
-}
-
-ModelBands bands_of(const TriangleMesh& mesh, int max_band) {
-  auto frame = ModelFrame::around(bounding_box(mesh));
-  auto bands = compute_bands(mesh, *frame, max_band);
-  EXPECT_TRUE(bands.ok());
-  return std::move(*bands);
-}
+using test::bands_of;
+using test::reference_mesh;
 
 ReconstructOptions at_band(int band, Window window = Window::kNone) {
   ReconstructOptions o;

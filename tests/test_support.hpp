@@ -1,6 +1,8 @@
 #pragma once
 // Mesh builders and file helpers shared by the tests.
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <complex>
 #include <cstdio>
@@ -14,6 +16,9 @@
 #include <vector>
 
 #include "chihat/common/mesh.hpp"
+#include "chihat/common/mesh_check.hpp"
+#include "chihat/common/model_frame.hpp"
+#include "chihat/common/reconstruction.hpp"
 
 namespace chihat::test {
 
@@ -127,6 +132,21 @@ inline ReferenceVector read_reference(const std::filesystem::path& path) {
     }
   }
   return r;
+}
+
+// A solid from tests/data/reference, or an empty mesh (and a test failure) when it does not load.
+inline TriangleMesh reference_mesh(const char* name) {
+  auto solid = load_solid(data_dir() / "reference" / name);
+  EXPECT_TRUE(solid.ok()) << name;
+  return solid ? solid->mesh : TriangleMesh{};
+}
+
+// Bands 0..max_band of a mesh in its own model frame (ModelFrame::around its bounding box).
+inline ModelBands bands_of(const TriangleMesh& mesh, int max_band) {
+  auto frame = ModelFrame::around(bounding_box(mesh));
+  auto bands = compute_bands(mesh, *frame, max_band);
+  EXPECT_TRUE(bands.ok());
+  return std::move(*bands);
 }
 
 }  // namespace chihat::test

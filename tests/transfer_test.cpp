@@ -13,18 +13,8 @@
 namespace chihat {
 namespace {
 
-TriangleMesh reference_mesh(const char* name) {
-  auto solid = load_solid(test::data_dir() / "reference" / name);
-  EXPECT_TRUE(solid.ok()) << name;
-  return solid ? solid->mesh : TriangleMesh{};
-}
-
-ModelBands own_bands(const TriangleMesh& mesh, int max_band) {
-  auto frame = ModelFrame::around(bounding_box(mesh));
-  auto bands = compute_bands(mesh, *frame, max_band);
-  EXPECT_TRUE(bands.ok());
-  return std::move(*bands);
-}
+using test::bands_of;
+using test::reference_mesh;
 
 ReconstructOptions small_grid(int band) {
   ReconstructOptions o;
@@ -35,8 +25,8 @@ ReconstructOptions small_grid(int band) {
 }
 
 TEST(Transfer, BandsCombineLinearly) {
-  const ModelBands target = own_bands(test::make_box({0, 0, 0}, {1, 1, 1}), 6);
-  const ModelBands source = own_bands(reference_mesh("tetrahedron.off"), 7);
+  const ModelBands target = bands_of(test::make_box({0, 0, 0}, {1, 1, 1}), 6);
+  const ModelBands source = bands_of(reference_mesh("tetrahedron.off"), 7);
   auto r = transfer_bands(target, source, 3, 6, 0.25);
   ASSERT_TRUE(r.ok()) << r.error().message;
   EXPECT_EQ(r->frame.centre(), target.frame.centre());
@@ -63,7 +53,7 @@ TEST(Transfer, GainZeroIsTheTargetsOwnReconstruction) {
   auto bands = transfer(source, target, {.from_band = 3, .to_band = 8, .gain = 0.0});
   ASSERT_TRUE(bands.ok()) << bands.error().message;
   auto mixed = reconstruct(*bands, small_grid(8));
-  auto own = reconstruct(own_bands(target, 8), small_grid(8));
+  auto own = reconstruct(bands_of(target, 8), small_grid(8));
   ASSERT_TRUE(mixed.ok() && own.ok());
   EXPECT_EQ(mixed->mesh.vertices, own->mesh.vertices);
   EXPECT_EQ(mixed->mesh.triangles, own->mesh.triangles);
@@ -76,8 +66,8 @@ TEST(Transfer, HighBandsMoveTowardTheSourceAsTheGainGrows) {
   const TriangleMesh target = reference_mesh("icosphere2.off");   // smooth: little high-band energy
   const TriangleMesh source = reference_mesh("knight-1k.ply");    // detailed
   const int b0 = 4, b1 = 8;
-  const ModelBands source_bands = own_bands(source, b1);
-  const ModelBands target_bands = own_bands(target, b1);
+  const ModelBands source_bands = bands_of(source, b1);
+  const ModelBands target_bands = bands_of(target, b1);
   auto share = [&](const ModelBands& m) { return band_energy(m, b0, b1) / band_energy(m, 0, b1); };
   const double source_share = share(source_bands), target_share = share(target_bands);
   std::vector<double> shares, correlations;
@@ -119,7 +109,7 @@ TEST(Transfer, PlacementAsGivenNeedsTheSourceInsideTheTargetsCube) {
   // doubles the target's coefficients from band 1 on.
   auto fit = transfer(far, target, {.from_band = 1, .to_band = 3, .gain = 1.0});
   ASSERT_TRUE(fit.ok());
-  const ModelBands own = own_bands(target, 3);
+  const ModelBands own = bands_of(target, 3);
   for (int b = 1; b <= 3; ++b) {
     for (std::size_t i = 0; i < band_size(b); ++i) {
       EXPECT_NEAR(std::abs(fit->bands[b][i] - 2.0 * own.bands[b][i]), 0, 1e-14);
