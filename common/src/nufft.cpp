@@ -16,6 +16,7 @@
 #include <tuple>
 
 #include "chihat/common/triangle_quadrature.hpp"
+#include "fftw_planner.hpp"
 
 namespace chihat::nufft {
 
@@ -164,11 +165,13 @@ struct PlanKey {
   auto operator<=>(const PlanKey&) const = default;
 };
 
+// Planning itself is serialised by FftwPlannerLock (fftw_planner.hpp, shared with
+// reconstruction.cpp); this mutex only guards the map, so looking up a ready plan never waits
+// for another thread's FFTW_MEASURE run.
 struct PlanCache {
   std::mutex mutex;
   std::map<PlanKey, fftw_plan> plans;
-  bool threads_ready = false;
-  std::string wisdom_loaded;
+  std::string wisdom_loaded;  // guarded by the planner lock
 };
 
 PlanCache& plan_cache() {
@@ -176,12 +179,6 @@ PlanCache& plan_cache() {
   // are torn down at exit. Reachable from this pointer, so leak checkers do not report it.
   static PlanCache* const cache = new PlanCache;
   return *cache;
-}
-
-// FFTW's parallel loops run as oneTBB tasks in the caller's arena, so `threads` limits and
-// arenas apply to the FFT as to everything else (no second thread pool).
-void tbb_parallel_loop(void* (*work)(char*), char* jobdata, std::size_t elsize, int njobs, void*) {
-  tbb::parallel_for(0, njobs, [&](int i) { work(jobdata + elsize * static_cast<std::size_t>(i)); });
 }
 
 unsigned flags_of(FftEffort effort) {
@@ -246,19 +243,19 @@ Result<bool> FineGrid::prepare(const FftOptions& options) {
   PlanCache& cache = plan_cache();
   const int threads = resolve_threads(options.threads);
   const PlanKey key{n_, row_, threads, flags_of(options.effort)};
-  std::lock_guard<std::mutex> lock(cache.mutex);
-  if (cache.plans.count(key)) return true;
-  if (!cache.threads_ready) {
-    if (fftw_init_threads() == 0) return make_error(ErrorCode::kInternal, "nufft: fftw_init_threads failed");
-    fftw_threads_set_callback(&tbb_parallel_loop, nullptr);
-    cache.threads_ready = true;
+  // FFT threads run as oneTBB tasks in the caller's arena (set up by the planner lock), so
+  // `threads` limits and arenas apply to the FFT as to everything else.
+  const detail::FftwPlannerLock planner(threads);
+  if (!planner.threads_available()) return make_error(ErrorCode::kInternal, "nufft: fftw_init_threads failed");
+  {
+    std::lock_guard<std::mutex> lock(cache.mutex);
+    if (cache.plans.count(key)) return true;
   }
   if (!options.wisdom_file.empty() && cache.wisdom_loaded != options.wisdom_file) {
     // A missing or unreadable wisdom file only costs planning time.
     (void)fftw_import_wisdom_from_filename(options.wisdom_file.c_str());
     cache.wisdom_loaded = options.wisdom_file;
   }
-  fftw_plan_with_nthreads(threads);
   const int dims[3] = {n_, n_, n_};
   const int inembed[3] = {n_, n_, static_cast<int>(row_)};
   const int onembed[3] = {n_, n_, static_cast<int>(row_ / 2)};
@@ -267,7 +264,10 @@ Result<bool> FineGrid::prepare(const FftOptions& options) {
                                           reinterpret_cast<fftw_complex*>(in), onembed, 1,
                                           static_cast<int>(component_stride() / 2), key.flags);
   if (!plan) return make_error(ErrorCode::kInternal, "nufft: FFTW could not plan a " + std::to_string(n_) + "^3 r2c");
-  cache.plans.emplace(key, plan);
+  {
+    std::lock_guard<std::mutex> lock(cache.mutex);
+    cache.plans.emplace(key, plan);
+  }
   if (!options.wisdom_file.empty()) (void)fftw_export_wisdom_to_filename(options.wisdom_file.c_str());
   return true;
 }

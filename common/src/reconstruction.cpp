@@ -7,12 +7,12 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
-#include <mutex>
 #include <numbers>
 #include <string>
 
 #include "chihat/common/bands.hpp"
 #include "chihat/common/exact_frame_engine.hpp"
+#include "fftw_planner.hpp"
 
 namespace chihat {
 
@@ -22,19 +22,6 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// FFTW's planner keeps global state; plan creation and destruction must not overlap with any
-// other planner call in the process. nufft.cpp has its own mutex, so besides ours we turn on
-// FFTW's planner lock once, which serialises every planner call whoever makes it.
-std::mutex& fftw_planner_mutex() {
-  static std::mutex mutex;
-  return mutex;
-}
-
-void ensure_fftw_planner_lock() {
-  static std::once_flag once;
-  std::call_once(once, [] { fftw_make_planner_thread_safe(); });
 }
 
 struct FftwFree {
@@ -243,16 +230,16 @@ Result<SampledField> sample_indicator(const ModelBands& bands, const Reconstruct
   const double window_seconds = seconds_since(window_start);
 
   const Clock::time_point fft_start = Clock::now();
-  ensure_fftw_planner_lock();
   fftw_plan plan = nullptr;
   {
-    std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+    // FFTW's planner is process-global: one lock for it across the library (fftw_planner.hpp).
+    const detail::FftwPlannerLock planner(1);
     plan = fftw_plan_dft_c2r_3d(n, n, n, spectrum.get(), field->data(), FFTW_ESTIMATE | FFTW_DESTROY_INPUT);
   }
   if (!plan) return make_error(ErrorCode::kInternal, "reconstruct: FFTW could not plan a " + std::to_string(n) + "^3 c2r");
   fftw_execute(plan);
   {
-    std::lock_guard<std::mutex> lock(fftw_planner_mutex());
+    const detail::FftwPlannerLock planner(1);
     fftw_destroy_plan(plan);
   }
   if (timings) {
