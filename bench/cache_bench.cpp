@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
+#include <numeric>
 #include <random>
 #include <sstream>
 #include <string>
@@ -29,9 +30,11 @@
 #include "chihat/common/bands.hpp"
 #include "chihat/common/coefficient_cache.hpp"
 #include "chihat/common/content_hash.hpp"
+#include "chihat/common/exact_frame_engine.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_edit.hpp"
 #include "chihat/common/model_frame.hpp"
+#include "chihat/common/spectrum_engine.hpp"
 
 namespace {
 
@@ -99,6 +102,71 @@ MeshEdit one_percent_edit(const TriangleMesh& mesh, double fraction) {
   return edit;
 }
 
+// One fill of bands 0..B of a whole model, two ways (the table of docs/PERFORMANCE.md §cache):
+// "before" = the exact frame engine band by band (CacheOptions::spectrum_tolerance = 0), measured
+// when the sampled cost says it fits the budget, else extrapolated from a timed sample of band B
+// (ns per pair there, times every pair of bands 0..B); "after" = the default cache, whose cost
+// model picks the exact engine or one SpectrumEngine run. Max error of "after" against the exact
+// engine on bands 0, 1, B/2 and B (a sample of 64..4000 wavenumbers each, ~2e7 pairs).
+void fill_rows(const std::string& name, const ModelSource& source, const std::vector<int>& targets, double budget) {
+  const TriangleMesh& mesh = *source.mesh;
+  const std::size_t tris = mesh.triangles.size();
+  for (int B : targets) {
+    const ExactFrameEngine exact(mesh, source.frame, B);
+    std::vector<Wavenumber> sample = band_wavenumbers(B);
+    std::mt19937_64 rng(11);
+    std::shuffle(sample.begin(), sample.end(), rng);
+    sample.resize(std::min<std::size_t>(sample.size(), std::max<std::size_t>(64, 20'000'000 / std::max<std::size_t>(tris, 1))));
+    auto t0 = Clock::now();
+    (void)exact.coefficients(sample);
+    const double per_pair = seconds_since(t0) / (static_cast<double>(tris) * static_cast<double>(sample.size()));
+    double before = per_pair * static_cast<double>(tris) * static_cast<double>(cumulative_size(B));
+    bool before_estimated = true;
+    if (before <= budget) {
+      CacheOptions o;
+      o.spectrum_tolerance = 0;
+      CoefficientCache cache(o);
+      t0 = Clock::now();
+      auto r = cache.bands(source, 0, B);
+      before = seconds_since(t0);
+      before_estimated = !r;
+    }
+    CoefficientCache cache(CacheOptions{});
+    t0 = Clock::now();
+    auto after = cache.bands(source, 0, B);
+    const double after_s = seconds_since(t0);
+    if (!after) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), after.error().message.c_str());
+      continue;
+    }
+    const CacheStats st = cache.stats();
+    const double vf = exact.coefficients(band_wavenumbers(0))[0].real();
+    double worst = 0;
+    for (int b : {0, 1, B / 2, B}) {
+      std::vector<Wavenumber> ks = band_wavenumbers(b);
+      std::vector<std::size_t> idx(ks.size());
+      std::iota(idx.begin(), idx.end(), std::size_t{0});
+      std::shuffle(idx.begin(), idx.end(), rng);
+      idx.resize(std::min<std::size_t>(idx.size(), std::clamp<std::size_t>(20'000'000 / std::max<std::size_t>(tris, 1), 64, 4000)));
+      std::vector<Wavenumber> pick;
+      for (std::size_t i : idx) pick.push_back(ks[i]);
+      const auto want = exact.coefficients(pick);
+      for (std::size_t j = 0; j < idx.size(); ++j) {
+        worst = std::max(worst, std::abs((*after)[static_cast<std::size_t>(b)]->values[idx[j]] - want[j]) / vf);
+      }
+    }
+    // The cost model's view of the same choice (what consider_spectrum compares).
+    const double model_exact =
+        SpectrumEngine::estimated_frame_seconds(tris, mesh.vertices.size(), cumulative_size(B), B, 0);
+    const double model_spectrum = SpectrumEngine().estimated_seconds(mesh, source.frame, B, 0);
+    std::printf("%-18s %7zu %4d %8zu | %11s %11s %8.1fx | %-8s | %.1e | %5.1f ns/pair | %9s %9s\n", name.c_str(),
+                tris, B, cumulative_size(B), format_seconds(before, before_estimated).c_str(),
+                format_seconds(after_s, false).c_str(), before / after_s, st.spectrum_fills ? "spectrum" : "exact",
+                worst, per_pair * 1e9, format_seconds(model_exact, false).c_str(),
+                format_seconds(model_spectrum, false).c_str());
+  }
+}
+
 void fill_placeholders(CoefficientCache& cache, const ModelKey& key, int from, int to) {
   for (int b = from; b <= to; ++b) {
     auto v = std::make_shared<BandValues>();
@@ -116,16 +184,20 @@ int main(int argc, char** argv) {
   double budget = 30;
   std::vector<int> targets{8, 16, 32, 64};
   int edit_band = 16;
+  bool fill_only = false;
   std::vector<std::string> names;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
-      std::puts("usage: cache_bench [--meshes DIR] [--budget SECONDS] [--bands 8,16,32,64] [--edit-band B] [MESH.ply ...]");
+      std::puts("usage: cache_bench [--meshes DIR] [--budget SECONDS] [--bands 8,16,32,64] [--edit-band B] [--fill] [MESH.ply ...]\n"
+                "  --fill: only the fill table (bands 0..B, exact engine vs the cache's cost model)");
       return 0;
     } else if (a == "--meshes" && i + 1 < argc) {
       dir = argv[++i];
     } else if (a == "--budget" && i + 1 < argc) {
       budget = std::atof(argv[++i]);
+    } else if (a == "--fill") {
+      fill_only = true;
     } else if (a == "--edit-band" && i + 1 < argc) {
       edit_band = std::atoi(argv[++i]);
     } else if (a == "--bands" && i + 1 < argc) {
@@ -147,6 +219,27 @@ int main(int argc, char** argv) {
   const int max_band = targets.back();
   const std::filesystem::path cache_root =
       std::filesystem::temp_directory_path() / ("chihat-cache-bench-" + std::to_string(::getpid()));
+  if (fill_only) {
+    std::printf("fill bands 0..B of a whole model: exact frame engine (before) vs the cache's cost model (after); "
+                "%u hardware threads, '~' = extrapolated\n",
+                std::max(1u, std::thread::hardware_concurrency()));
+    std::printf("%-18s %7s %4s %8s | %11s %11s %9s | %-8s | %-7s | %s | %s\n", "mesh", "tris", "B", "coefs", "before",
+                "after", "speedup", "path", "max err", "exact/pair (band B)", "model: exact  spectrum");
+    for (const std::string& name : names) {
+      auto solid = load_solid(dir / name);
+      if (!solid) {
+        std::fprintf(stderr, "%s: %s\n", name.c_str(), solid.error().message.c_str());
+        continue;
+      }
+      auto mesh = std::make_shared<const TriangleMesh>(std::move(solid->mesh));
+      auto frame = ModelFrame::around(bounding_box(*mesh));
+      if (!frame) continue;
+      auto source = make_model_source(mesh, *frame);
+      if (!source) continue;
+      fill_rows(name, *source, targets, budget);
+    }
+    return 0;
+  }
 
   std::printf("coefficient cache: %u hardware threads, compute budget %.0f s per mesh ('~' = extrapolated)\n",
               std::max(1u, std::thread::hardware_concurrency()), budget);

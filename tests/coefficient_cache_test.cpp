@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <latch>
 #include <mutex>
@@ -435,6 +436,121 @@ TEST(CoefficientCache, ConcurrentRangesShareTheWork) {
   EXPECT_EQ(st.corrupt_files, 0u);
   EXPECT_GT(st.memory_evictions, 0u);
   EXPECT_GT(st.disk_hits, 0u);
+}
+
+// Max |c − c_exact| over bands `check` of a whole model, relative to V/L³ (= Re c_0 exact).
+double max_error_vs_exact(const ModelSource& s, const std::vector<BandPtr>& got, std::initializer_list<int> check) {
+  int top = 0;
+  for (int b : check) top = std::max(top, b);
+  const ExactFrameEngine exact(*s.mesh, s.frame, top);
+  const double volume_fraction = exact.coefficients(band_wavenumbers(0))[0].real();
+  double worst = 0;
+  for (int b : check) {
+    const auto ks = band_wavenumbers(b);
+    const auto want = exact.coefficients(ks);
+    const BandPtr& band = got[static_cast<std::size_t>(b)];
+    EXPECT_EQ(band->values.size(), want.size());
+    for (std::size_t i = 0; i < want.size() && i < band->values.size(); ++i) {
+      worst = std::max(worst, std::abs(band->values[i] - want[i]) / volume_fraction);
+    }
+  }
+  return worst;
+}
+
+// Filling many bands of a whole model goes through one SpectrumEngine run (the cost model of
+// consider_spectrum picks it, by a margin of ~3x here), within the tolerance of the exact engine,
+// on two meshes.
+TEST(CoefficientCache, ManyBandsOfAWholeModelComeFromOneFullSpectrum) {
+  for (const auto& [name, top] : {std::pair{"knight-1k.ply", 24}, std::pair{"spot-6k.ply", 20}}) {
+    SCOPED_TRACE(name);
+    const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh(name)));
+    CacheOptions options;
+    int computed = 0;
+    options.on_compute = [&](const ModelKey&, int) { ++computed; };
+    CoefficientCache cache(options);
+    std::vector<int> order;
+    auto r = cache.bands(s, 0, top, [&](int b, BandOrigin origin) {
+      order.push_back(b);
+      EXPECT_EQ(origin, BandOrigin::kComputed);
+    });
+    ASSERT_TRUE(r) << r.error().message;
+    const CacheStats st = cache.stats();
+    EXPECT_EQ(st.spectrum_fills, 1u);
+    EXPECT_EQ(st.computed_bands, static_cast<std::uint64_t>(top + 1));
+    EXPECT_EQ(computed, top + 1) << "on_compute still sees every band";
+    ASSERT_EQ(order.size(), static_cast<std::size_t>(top + 1));
+    for (int b = 0; b <= top; ++b) EXPECT_EQ(order[static_cast<std::size_t>(b)], b);
+    const double err = max_error_vs_exact(s, *r, {0, 1, 2, 3, top / 2, top});
+    EXPECT_LE(err, options.spectrum_tolerance);
+    std::printf("[ %s ] bands 0..%d via the full spectrum: max |c - c_exact| = %.2e V/L^3\n", name, top, err);
+    // Off by option: the same range is exact (and agrees with the spectrum's values).
+    CacheOptions exact_only;
+    exact_only.spectrum_tolerance = 0;
+    CoefficientCache plain(exact_only);
+    auto e = plain.bands(s, top - 1, top);
+    ASSERT_TRUE(e);
+    EXPECT_EQ(plain.stats().spectrum_fills, 0u);
+    for (std::size_t i = 0; i < (*e)[1]->values.size(); ++i) {
+      EXPECT_NEAR(std::abs((*e)[1]->values[i] - (*r)[static_cast<std::size_t>(top)]->values[i]), 0.0,
+                  options.spectrum_tolerance * (*r)[0]->values[0].real());
+    }
+  }
+}
+
+// Few bands or a small model stay on the exact engine, bit for bit.
+TEST(CoefficientCache, FewBandsStayExact) {
+  const ModelSource s = source_of(small_mesh());
+  CoefficientCache cache(CacheOptions{});
+  auto r = cache.bands(s, 0, 6);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(cache.stats().spectrum_fills, 0u);
+  const ExactFrameEngine exact(*s.mesh, s.frame, 6);
+  EXPECT_EQ((*r)[6]->values, exact.coefficients(band_wavenumbers(6)));
+}
+
+// A client asking band after band (the server's streams) is seen as a walk: once the rest of a
+// lookahead block costs more exactly than one spectrum, the block is filled at once and the
+// following bands are memory hits (and on disk).
+TEST(CoefficientCache, BandByBandWalkPrefetchesFromTheFullSpectrum) {
+  TempDir dir;
+  const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("knight-1k.ply")));
+  CacheOptions options;
+  options.disk_directory = dir.path();
+  // Latency is not weighed here (the default, 4, keeps a small mesh's walk exact: checked below).
+  options.spectrum_walk_latency = 1e9;
+  CoefficientCache cache(options);
+  std::vector<BandPtr> got;
+  std::vector<BandOrigin> origins;
+  for (int b = 0; b <= 20; ++b) {
+    BandOrigin origin = BandOrigin::kComputed;
+    auto r = cache.band(s, b, &origin);
+    ASSERT_TRUE(r) << r.error().message;
+    got.push_back(*r);
+    origins.push_back(origin);
+  }
+  const CacheStats st = cache.stats();
+  EXPECT_GE(st.spectrum_fills, 1u);
+  EXPECT_GT(st.prefetched_bands, 0u);
+  EXPECT_EQ(origins.back(), BandOrigin::kMemory);
+  EXPECT_TRUE(std::filesystem::exists(band_file(dir.path(), s, 32)));
+  EXPECT_EQ(st.computed_bands + st.memory_hits, 21u);
+  EXPECT_LE(max_error_vs_exact(s, got, {0, 5, 17, 20}), options.spectrum_tolerance);
+  // The prefetched bands beyond the walk are the spectrum's too.
+  BandPtr far = cache.find(model_key(s), 32);
+  ASSERT_NE(far, nullptr);
+  std::vector<BandPtr> with_far(33);
+  with_far[32] = far;
+  EXPECT_LE(max_error_vs_exact(s, with_far, {32}), options.spectrum_tolerance);
+  // An isolated request (no walk) of a band is weighed alone: stays exact on this small mesh.
+  CoefficientCache fresh(CacheOptions{});
+  ASSERT_TRUE(fresh.band(s, 20));
+  EXPECT_EQ(fresh.stats().spectrum_fills, 0u);
+  // With the default latency bound a walk over this small mesh's bands stays exact: a fill
+  // would hold band b back for many times its own cost.
+  CoefficientCache streaming(CacheOptions{});
+  for (int b = 0; b <= 20; ++b) ASSERT_TRUE(streaming.band(s, b));
+  EXPECT_EQ(streaming.stats().spectrum_fills, 0u);
+  EXPECT_EQ(streaming.stats().computed_bands, 21u);
 }
 
 TEST(CoefficientCache, UnusableDirectoryDisablesTheDiskTier) {

@@ -21,6 +21,7 @@
 
 #include "chihat/common/content_hash.hpp"
 #include "chihat/common/exact_frame_engine.hpp"
+#include "chihat/common/spectrum_engine.hpp"
 
 namespace chihat {
 
@@ -36,6 +37,8 @@ constexpr std::string_view kTempSuffix = ".tmp";
 constexpr auto kStaleTemporaryAge = std::chrono::minutes(10);
 // Bookkeeping per memory entry beyond the values (list node, map node, id string).
 constexpr std::size_t kMemoryEntryOverhead = 128;
+// While band files cannot be written, how often the condition is logged again.
+constexpr auto kFailureReminderInterval = std::chrono::seconds(60);
 
 void append_number(std::string& s, double v) {
   char buffer[40];
@@ -212,9 +215,23 @@ bool read_all(int fd, std::vector<std::byte>& bytes) {
 // (bench/exact_bench) — and the fan for a selection, whose open triangle set needs it.
 struct TransformSlot {
   int max_band = 0;  // the highest band of the call, sizes the frame engine's phase tables
+  bool single = false;  // band(): bands other than the one asked for are stored as a prefetch
+  bool walk = false;    // band(b) right after band(b − 1) of the same model: a client walking up
   std::optional<ExactTransform> transform;
   std::optional<ExactFrameEngine> frame_engine;
+  bool spectrum_decided = false;  // the cost model ran for this call
+  std::optional<CoefficientGrid> grid;  // a full-spectrum fill, bands <= grid->K come from it
 };
+
+// K of a full-spectrum fill started by band(b) alone: the next of a few fixed sizes, so that a
+// client walking up the bands one request at a time (the server) pays ~1.5x one final fill
+// instead of one fill per band.
+int lookahead_band(int b) {
+  for (int k : {16, 32, 64, 96, 128}) {
+    if (b <= k) return k;
+  }
+  return b;
+}
 
 }  // namespace
 
@@ -287,7 +304,12 @@ struct CoefficientCache::State {
   std::unordered_map<std::string, std::list<DiskEntry>::iterator> disk;
   std::uint64_t disk_bytes = 0;
   std::uint64_t temp_counter = 0;
+  // Last band asked for through band() per model key text: a client streaming bands one request
+  // at a time (the server) shows up as b − 1, b, b + 1, ..., which the cost model weighs as a range.
+  std::unordered_map<std::string, int> last_single;
   CacheStats stats;
+  std::uint64_t failures_at_episode_start = 0;  // stats.disk_write_failures when the episode began
+  std::chrono::steady_clock::time_point last_failure_report{};
 
   void report(std::string_view line) const {
     if (options.diagnostics) options.diagnostics(line);
@@ -302,6 +324,12 @@ struct CoefficientCache::State {
   BandPtr disk_load(const std::string& key_text, const std::string& digest, int band);
   void disk_store(const std::string& key_text, const std::string& digest, const BandValues& values);
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, TransformSlot& slot);
+  void consider_spectrum(const ModelSource& source, const ModelKey& key, int band, TransformSlot& slot);
+  void prefetch(const ModelKey& key, int asked, const CoefficientGrid& grid);
+  const SpectrumEngine& spectrum_engine();
+
+  std::once_flag spectrum_once;
+  std::optional<SpectrumEngine> spectrum;
   Result<BandPtr> get(const ModelSource& source, const ModelKey& key, const std::string& key_text,
                       const std::string& digest, int band, TransformSlot& slot, BandOrigin* origin);
 };
@@ -481,11 +509,34 @@ void CoefficientCache::State::disk_store(const std::string& key_text, const std:
   const std::filesystem::path temp = directory / ("." + name + "." + nonce + "-" + std::to_string(serial) +
                                                   std::string(kTempSuffix));
   auto fail = [&](const char* what, int error) {
-    report("coefficient cache: " + temp.string() + ": " + what + " failed (" + errno_text(error) +
-           "); band not persisted");
     ::unlink(temp.c_str());
-    std::lock_guard lock(mutex);
-    ++stats.disk_write_failures;
+    // A full disk fails every band of every stream: one line per episode (plus a reminder a
+    // minute at most), not one per band, so the log stays readable while serving from memory.
+    bool first = false, remind = false;
+    std::uint64_t failed = 0;
+    {
+      std::lock_guard lock(mutex);
+      ++stats.disk_write_failures;
+      const auto now = std::chrono::steady_clock::now();
+      if (!stats.disk_write_failing) {
+        stats.disk_write_failing = true;
+        failures_at_episode_start = stats.disk_write_failures - 1;
+        first = true;
+        last_failure_report = now;
+      } else if (now - last_failure_report >= kFailureReminderInterval) {
+        remind = true;
+        last_failure_report = now;
+      }
+      failed = stats.disk_write_failures - failures_at_episode_start;
+    }
+    if (first) {
+      report("coefficient cache: " + temp.string() + ": " + what + " failed (" + errno_text(error) +
+             "); band not persisted, serving from memory; further failures are counted "
+             "(chihat_cache_disk_write_failures_total) until a write succeeds");
+    } else if (remind) {
+      report("coefficient cache: " + directory.string() + ": still cannot write band files (" + what + ": " +
+             errno_text(error) + "), " + std::to_string(failed) + " failed writes so far");
+    }
   };
   const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
   if (fd < 0) return fail("create", errno);
@@ -508,18 +559,27 @@ void CoefficientCache::State::disk_store(const std::string& key_text, const std:
     ::close(dir_fd);
   }
   std::vector<std::string> problems;
+  std::uint64_t recovered_after = 0;
   {
     std::lock_guard lock(mutex);
     ++stats.disk_writes;
+    if (stats.disk_write_failing) {
+      stats.disk_write_failing = false;
+      recovered_after = stats.disk_write_failures - failures_at_episode_start;
+    }
     disk_touch_locked(name, bytes.size());
     problems = disk_evict_locked();
+  }
+  if (recovered_after > 0) {
+    report("coefficient cache: " + directory.string() + ": band files are written again, after " +
+           std::to_string(recovered_after) + " failed writes");
   }
   for (const std::string& p : problems) report(p);
 }
 
 Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, const ModelKey& key, int band,
                                                  TransformSlot& slot) {
-  if (!slot.transform && !slot.frame_engine) {
+  if (!slot.transform && !slot.frame_engine && !slot.spectrum_decided) {
     if (!source.mesh) return make_error(ErrorCode::kInvalidArgument, "coefficient cache: model source has no mesh");
     const TriangleMesh& mesh = *source.mesh;
     std::vector<std::uint32_t> all;
@@ -548,25 +608,112 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
       // Apex at the frame centre: the coefficients then need no phase, and the fans of a
       // partition of the triangles sum to the whole.
       slot.transform.emplace(mesh, picked, source.frame.centre());
-    } else {
-      slot.frame_engine.emplace(mesh, source.frame, std::max(slot.max_band, band));
     }
   }
-  if (slot.frame_engine && slot.frame_engine->max_band() < band) {
-    slot.frame_engine.emplace(*source.mesh, source.frame, band);
+  if (!source.triangles && !slot.spectrum_decided) consider_spectrum(source, key, band, slot);
+  const bool from_grid = slot.grid && band <= slot.grid->K;
+  if (!from_grid && !source.triangles && (!slot.frame_engine || slot.frame_engine->max_band() < band)) {
+    // Built only when needed: its phase tables cost O(V·max_band), wasted when a spectrum serves.
+    slot.frame_engine.emplace(*source.mesh, source.frame, std::max(slot.max_band, band));
   }
   if (options.on_compute) options.on_compute(key, band);
   const std::vector<Wavenumber> ks = band_wavenumbers(band);
   auto values = std::make_shared<BandValues>();
   values->band = band;
-  values->values = slot.frame_engine ? slot.frame_engine->coefficients(ks, options.eval)
-                                     : fourier_coefficients(*slot.transform, source.frame, ks, options.eval);
+  if (from_grid) {
+    values->values.reserve(ks.size());
+    for (const Wavenumber& k : ks) values->values.push_back(slot.grid->at(k));
+  } else {
+    values->values = slot.frame_engine ? slot.frame_engine->coefficients(ks, options.eval)
+                                       : fourier_coefficients(*slot.transform, source.frame, ks, options.eval);
+  }
   {
     std::lock_guard lock(mutex);
     ++stats.computed_bands;
     stats.computed_coefficients += ks.size();
   }
   return BandPtr(std::move(values));
+}
+
+const SpectrumEngine& CoefficientCache::State::spectrum_engine() {
+  std::call_once(spectrum_once, [this] {
+    SpectrumOptions o;
+    o.tolerance = options.spectrum_tolerance;
+    o.threads = options.eval.threads;
+    o.fft_effort = options.spectrum_measure_fft ? nufft::FftEffort::kMeasure : nufft::FftEffort::kEstimate;
+    // Planning a K = 64 grid with FFTW_MEASURE takes seconds; wisdom next to the bands makes
+    // that a one-time cost per machine rather than per process.
+    if (disk_enabled && options.spectrum_measure_fft) o.fftw_wisdom_file = (directory / ".fftw-wisdom").string();
+    spectrum.emplace(std::move(o));
+  });
+  return *spectrum;
+}
+
+void CoefficientCache::State::consider_spectrum(const ModelSource& source, const ModelKey& key, int band,
+                                                TransformSlot& slot) {
+  slot.spectrum_decided = true;
+  if (!(options.spectrum_tolerance > 0) || options.spectrum_max_band < 1) return;
+  const int cap = std::min(options.spectrum_max_band, SpectrumEngine::kMaxBand);
+  const int K = std::min(cap, slot.single ? lookahead_band(band) : slot.max_band);
+  if (K < band) return;
+  // What the exact engine would do: band alone for an isolated band(), band..K for bands() or a
+  // walk (bands above K are computed exactly either way).
+  std::size_t pairs_per_triangle = 0;
+  for (int b = band; b <= (slot.single && !slot.walk ? band : K); ++b) pairs_per_triangle += band_size(b);
+  const TriangleMesh& mesh = *source.mesh;
+  const double exact = SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), mesh.vertices.size(),
+                                                               pairs_per_triangle, band, options.eval.threads);
+  // Cheap triage before the O(T) estimate: the spectrum costs at least its FFT.
+  if (exact < SpectrumEngine::kMinSpectrumSeconds) return;
+  const SpectrumEngine& engine = spectrum_engine();
+  const double full = engine.estimated_seconds(mesh, source.frame, K, options.eval.threads);
+  if (!(full * SpectrumEngine::kFillMargin < exact)) return;
+  if (slot.single && slot.walk) {
+    // A streaming client sees band b only after the whole fill: allow at most walk_latency times
+    // band b's own exact time, so low bands stay quick and only expensive bands trigger fills.
+    const double alone = SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), mesh.vertices.size(),
+                                                                 band_size(band), band, options.eval.threads);
+    if (!(full * SpectrumEngine::kFillMargin < options.spectrum_walk_latency * alone)) return;
+  }
+  auto grid = engine.coefficients(mesh, source.frame, K);
+  if (!grid) {
+    // Out of memory for the fine grid, say: the exact engine still answers.
+    report("coefficient cache: full-spectrum fill of K = " + std::to_string(K) + " failed (" + grid.error().message +
+           "); computing bands exactly");
+    return;
+  }
+  slot.grid.emplace(std::move(*grid));
+  {
+    std::lock_guard lock(mutex);
+    ++stats.spectrum_fills;
+  }
+  if (slot.single) prefetch(key, band, *slot.grid);
+}
+
+void CoefficientCache::State::prefetch(const ModelKey& key, int asked, const CoefficientGrid& grid) {
+  const std::string key_text = key.text();
+  const std::string digest = sha1_hex(key_text);
+  for (int b = 0; b <= grid.K; ++b) {
+    if (b == asked) continue;
+    const std::string id = key_text + '#' + std::to_string(b);
+    bool on_disk = false;
+    {
+      std::lock_guard lock(mutex);
+      if (memory.count(id)) continue;
+      on_disk = disk.count(file_name(digest, b)) != 0;
+    }
+    auto values = std::make_shared<BandValues>();
+    values->band = b;
+    const std::vector<Wavenumber> ks = band_wavenumbers(b);
+    values->values.reserve(ks.size());
+    for (const Wavenumber& k : ks) values->values.push_back(grid.at(k));
+    {
+      std::lock_guard lock(mutex);
+      memory_put_locked(id, values);
+      ++stats.prefetched_bands;
+    }
+    if (disk_enabled && !on_disk) disk_store(key_text, digest, *values);
+  }
 }
 
 Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const ModelKey& key,
@@ -653,6 +800,15 @@ Result<BandPtr> CoefficientCache::band(const ModelSource& source, int b, BandOri
   const std::string text = key.text();
   TransformSlot slot;
   slot.max_band = b;
+  slot.single = true;
+  {
+    std::lock_guard lock(state_->mutex);
+    // Bounded: forgetting a walk only costs one band computed the exact way.
+    if (state_->last_single.size() > 4096) state_->last_single.clear();
+    auto [it, inserted] = state_->last_single.try_emplace(text, b);
+    slot.walk = !inserted && it->second == b - 1;
+    it->second = b;
+  }
   return state_->get(source, key, text, sha1_hex(text), b, slot, origin);
 }
 

@@ -30,6 +30,17 @@
 // a miss costs O(T_sel · band_size(b)): for a whole model in the vectorised ExactFrameEngine
 // (plus its O(V·b) phase tables once per call), for a selection in the fan (ExactTransform,
 // fourier_coefficients). band_size(b) ≈ 2π b².
+//
+// Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
+// (SpectrumEngine::estimated_seconds against kFrameNsPerPair, docs/spectrum-engine.md §"cache")
+// compares the exact engine on the missing bands with one SpectrumEngine run for all |k|∞ <= K
+// (K = the range's last band for bands(); for band(b) the next of 16, 32, 64 at or above b, the
+// bands other than b then being stored as a prefetch, weighed against band b alone — or against
+// b..K when the previous band() of the model asked for b − 1, as a streaming client does). When the spectrum is cheaper, the bands
+// are sliced from it and are within spectrum_tolerance·V/L³ of the exact values instead of at
+// rounding level. Progress is then coarse: the first missing band arrives after the whole
+// spectrum (seconds for 100k triangles at K = 64), the rest at once. Selections and edits
+// always use the exact engines.
 
 #include <complex>
 #include <cstddef>
@@ -112,6 +123,18 @@ struct CacheOptions {
   EvalOptions eval;  // threads for fourier_coefficients (relative_to_apex is set internally)
   // Called before each band is computed (not for hits); for tests and instrumentation.
   std::function<void(const ModelKey&, int band)> on_compute;
+  // Full-spectrum fills of whole models (see above): max error of their values, relative to
+  // V/L³; 0 turns them off (every value from the exact engine, to rounding).
+  double spectrum_tolerance = 1e-12;
+  // Largest K of a full-spectrum fill; its fine grid takes ~3·(4K)³·8 bytes (K = 64: 0.5 GB).
+  int spectrum_max_band = 64;
+  // FFTW plans of the fills: false, FFTW_ESTIMATE (no planning; the FFT runs a few times slower);
+  // true, FFTW_MEASURE with wisdom kept in disk_directory (seconds of planning once per grid size
+  // and machine, then the fastest FFT). See docs/spectrum-engine.md for the measured trade.
+  bool spectrum_measure_fft = false;
+  // A band(b) of a walk (b − 1 asked before) starts a fill only if the fill is estimated to take
+  // at most this many times band b's own exact computation: the latency of progressive streams.
+  double spectrum_walk_latency = 4;
 };
 
 struct CacheStats {
@@ -123,8 +146,13 @@ struct CacheStats {
   std::uint64_t memory_evictions = 0;
   std::uint64_t disk_writes = 0;
   std::uint64_t disk_write_failures = 0;
+  // True from a failed band-file write (disk full, EFBIG, EIO, ...) until the next one succeeds;
+  // only the first failure of such an episode is reported (then one reminder a minute at most).
+  bool disk_write_failing = false;
   std::uint64_t disk_evictions = 0;
   std::uint64_t corrupt_files = 0;         // detected, reported and deleted
+  std::uint64_t spectrum_fills = 0;        // full-spectrum (SpectrumEngine) computations
+  std::uint64_t prefetched_bands = 0;      // bands a band() fill stored beyond the one asked for
   std::size_t memory_entries = 0;
   std::size_t memory_bytes = 0;
   std::size_t disk_files = 0;
