@@ -31,6 +31,7 @@
 #include <thread>
 #include <vector>
 
+#include "chihat/common/exact_frame_engine.hpp"
 #include "chihat/common/exact_transform.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/model_frame.hpp"
@@ -248,11 +249,15 @@ int main(int argc, char** argv) {
   std::vector<int> bands = {16, 32, 64};
   int sample_size = 200;
   bool million = false;
+  std::vector<double> sigmas;  // --sigma: engine-only rows, one per upsampling factor, same run
+  int reps = 2;                // --reps: timed calls after the first in --sigma rows (0: first only)
   std::vector<std::string> names;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
-      std::puts("usage: spectrum_bench [--meshes DIR] [--K 16,32,64] [--sample N] [--million] [MESH.ply ...]");
+      std::puts("usage: spectrum_bench [--meshes DIR] [--K 16,32,64] [--sample N] [--million] [--sigma 2,2.5 [--reps N]] [MESH.ply ...]\n"
+                "  --sigma: only the engine, once per upsampling factor (side by side), errors on the exact sample;\n"
+                "  --reps: timed calls after the first (default 2; 0 = the first call only)");
       return 0;
     } else if (a == "--meshes" && i + 1 < argc) {
       dir = argv[++i];
@@ -265,6 +270,12 @@ int main(int argc, char** argv) {
       sample_size = std::atoi(argv[++i]);
     } else if (a == "--million") {
       million = true;
+    } else if (a == "--reps" && i + 1 < argc) {
+      reps = std::max(0, std::atoi(argv[++i]));
+    } else if (a == "--sigma" && i + 1 < argc) {
+      std::stringstream ss(argv[++i]);
+      std::string item;
+      while (std::getline(ss, item, ',')) sigmas.push_back(std::atof(item.c_str()));
     } else {
       names.push_back(a);
     }
@@ -302,6 +313,52 @@ int main(int argc, char** argv) {
     jobs.push_back({"igea-269k split4 (1.07M)", split4(solid->mesh), solid->report.bbox});
   }
   const chihat::SpectrumEngine engine;  // tolerance 1e-12, FFTW_MEASURE
+  if (!sigmas.empty()) {
+    // Lever comparison: the same meshes, K and exact sample; each engine variant timed best of
+    // two after a first call (planning), in one run so the machine's load is shared alike.
+    std::printf("| mesh | T | K | sigma | w / n / M | first | best | spread | fft | low | max err |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for (const Job& job : jobs) {
+      auto frame = chihat::ModelFrame::around(job.box);
+      if (!frame) return 1;
+      const chihat::ExactFrameEngine exact(job.mesh, *frame, *std::max_element(bands.begin(), bands.end()));
+      const double vf = exact.coefficients(std::vector<Wavenumber>{{0, 0, 0}})[0].real();
+      for (int K : bands) {
+        const auto ks = sample(K, sample_size, rng);
+        const auto ref = exact.coefficients(ks);
+        for (double sg : sigmas) {
+          chihat::SpectrumOptions o;
+          o.sigma = sg;
+          // FFTW_MEASURE planning of a new grid size costs up to ~25 s here: keep wisdom across runs.
+          if (const char* w = std::getenv("CHIHAT_FFTW_WISDOM")) o.fftw_wisdom_file = w;
+          const chihat::SpectrumEngine variant(o);
+          chihat::SpectrumStats stats;
+          auto t0 = Clock::now();
+          auto grid = variant.coefficients(job.mesh, *frame, K, &stats);
+          const double first = since(t0);
+          if (!grid) {
+            std::fprintf(stderr, "spectrum_bench: %s\n", grid.error().message.c_str());
+            return 1;
+          }
+          double best = first;
+          chihat::SpectrumStats best_stats = stats;
+          for (int rep = 0; rep < reps; ++rep) {
+            grid = chihat::CoefficientGrid{};
+            t0 = Clock::now();
+            grid = variant.coefficients(job.mesh, *frame, K, &stats);
+            if (since(t0) < best) best = since(t0), best_stats = stats;
+          }
+          double err = 0;
+          for (std::size_t i = 0; i < ks.size(); ++i) err = std::max(err, std::abs(grid->at(ks[i]) - ref[i]) / vf);
+          std::printf("| %s | %zu | %d | %.2f | %d / %d / %.2gM | %s | %s | %s | %s | %s | %.1e |\n", job.name.c_str(),
+                      job.mesh.triangles.size(), K, sg, best_stats.width, best_stats.fine_grid,
+                      static_cast<double>(best_stats.points) / 1e6, fmt_time(first).c_str(), fmt_time(best).c_str(),
+                      fmt_time(best_stats.seconds_spread).c_str(), fmt_time(best_stats.seconds_fft).c_str(),
+                      fmt_time(best_stats.seconds_low).c_str(), err);
+        }
+      }
+    }
+    return 0;
+  }
   for (const Job& job : jobs) {
     auto frame = chihat::ModelFrame::around(job.box);
     if (!frame) return 1;
