@@ -870,32 +870,80 @@ TEST(MeshIoBadInput, MalformedPlyHeaders) {
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 2.0);
 }
 
-// The committed hostile files: each fails with its expected class, through load_solid too.
+// The bad-input catalogue of files (docs/RELIABILITY.md): every committed hostile file, what it
+// is, and the exact error load_solid gives (after the "<path>: " prefix), checked byte for byte.
+// Header bombs and 2 GB claims must also fail fast, before anything of the announced size is
+// allocated.
 TEST(MeshIoBadInput, CorpusOfHostileFiles) {
   struct Case {
     const char* file;
     ErrorCode code;
-    const char* substring;
+    const char* what;
+    const char* message;
   };
   const Case cases[] = {
-      {"empty.off", ErrorCode::kParse, "empty input"},
-      {"garbage.bin", ErrorCode::kParse, "unrecognised mesh format"},
-      {"hello.xyz", ErrorCode::kParse, "unknown OBJ statement"},
-      {"ply-header-bomb.ply", ErrorCode::kLimit, "2000000000 vertices"},
-      {"ply-face-bomb.ply", ErrorCode::kParse, "data ends at face 1"},
-      {"truncated-le.ply", ErrorCode::kParse, "data ends at face 5"},
-      {"truncated.stl", ErrorCode::kParse, "data ends at triangle 7"},
-      {"too-few-vertices.off", ErrorCode::kParse, "data ends at vertex 2"},
-      {"nan-vertex.off", ErrorCode::kParse, "coordinate y is nan"},
-      {"index-out-of-range.obj", ErrorCode::kParse, "out of range"},
-      {"two-vertex-face.off", ErrorCode::kParse, "at least 3 needed"},
-      {"not-a-number.ply", ErrorCode::kParse, "got 'abc'"},
-      {"no-end-header.ply", ErrorCode::kParse, "no end_header"},
-      {"missing-endsolid.stl", ErrorCode::kParse, "endsolid"},
-      {"open-box.off", ErrorCode::kInvalidMesh, "open mesh"},
-      {"flipped-face.off", ErrorCode::kInvalidMesh, "inconsistent orientation"},
-      {"fin.off", ErrorCode::kInvalidMesh, "non-manifold"},
-      {"flat.off", ErrorCode::kInvalidMesh, "volume is zero"},
+      {"empty.off", ErrorCode::kParse, "empty",
+       "empty input"},
+      {"comments-only.obj", ErrorCode::kParse, "empty",
+       "empty input (no OBJ statements)"},
+      {"garbage.bin", ErrorCode::kParse, "binary garbage",
+       "unrecognised mesh format: binary data that is not PLY, OFF or binary STL"},
+      {"hello.xyz", ErrorCode::kParse, "text that is no mesh",
+       "line 1: unknown OBJ statement 'hello' (format detected from content: obj)"},
+      {"ply-header-bomb.ply", ErrorCode::kLimit, "header bomb (2e9 vertices)",
+       "header announces 2000000000 vertices, more than the limit of 50000000"},
+      {"ply-vertex-4e9.ply", ErrorCode::kLimit, "header bomb: 'element vertex 4000000000'",
+       "header announces 4000000000 vertices, more than the limit of 50000000"},
+      {"ply-count-overflow.ply", ErrorCode::kParse, "count beyond 64 bits",
+       "PLY header line 3: expected 'element <name> <count>'"},
+      {"off-header-bomb.off", ErrorCode::kLimit, "header bomb: 2e9 vertices, 4e9 faces",
+       "header announces 2000000000 vertices, more than the limit of 50000000"},
+      {"ply-face-bomb.ply", ErrorCode::kParse, "2 GB claim: 9e7 faces in a small file",
+       "expected 90000000 faces, data ends at face 1"},
+      {"ply-list-bomb.ply", ErrorCode::kParse, "list count 4e9",
+       "expected 1 faces, data ends at face 0"},
+      {"stl-2g-triangles.stl", ErrorCode::kParse, "2^31 triangles claimed (107 GB)",
+       "binary STL: expected 2147483648 triangles, data ends at triangle 2"},
+      {"stl-max-triangles.stl", ErrorCode::kParse, "2^32-1 triangles claimed",
+       "binary STL: expected 4294967295 triangles, data ends at triangle 1"},
+      {"truncated-le.ply", ErrorCode::kParse, "truncated",
+       "expected 12 faces, data ends at face 5"},
+      {"truncated.stl", ErrorCode::kParse, "truncated",
+       "binary STL: expected 12 triangles, data ends at triangle 7"},
+      {"too-few-vertices.off", ErrorCode::kParse, "truncated",
+       "expected 8 vertices, data ends at vertex 2 (line 5)"},
+      {"missing-endsolid.stl", ErrorCode::kParse, "truncated",
+       "data ends inside a solid (no 'endsolid') (line 9)"},
+      {"no-end-header.ply", ErrorCode::kParse, "truncated header",
+       "PLY header has no end_header line"},
+      {"nan-vertex.off", ErrorCode::kParse, "NaN",
+       "vertex 3 (line 6): coordinate y is nan"},
+      {"nan.stl", ErrorCode::kParse, "NaN",
+       "triangle 0, corner 1: coordinate x is nan"},
+      {"inf-vertex.obj", ErrorCode::kParse, "infinity",
+       "vertex 1 (line 2): coordinate x is inf"},
+      {"not-a-number.ply", ErrorCode::kParse, "not a number",
+       "vertex 1 (line 11): expected a number, got 'abc'"},
+      {"nul-bytes.off", ErrorCode::kParse, "NUL bytes",
+       "vertex 1 (line 4): expected a number, got '\\x00'"},
+      {"index-out-of-range.obj", ErrorCode::kParse, "out-of-range index",
+       "face 5 (line 14): vertex index 99 out of range [1, 8]"},
+      {"obj-relative-index.obj", ErrorCode::kParse, "out-of-range index",
+       "face 0 (line 4): relative vertex index -4 refers before the first vertex (3 defined so far)"},
+      {"ply-index-out-of-range.ply", ErrorCode::kParse, "out-of-range index",
+       "face 0: vertex index 7 out of range [0, 3)"},
+      {"ply-negative-index.ply", ErrorCode::kParse, "negative index",
+       "face 0: vertex index -1 out of range [0, 3)"},
+      {"two-vertex-face.off", ErrorCode::kParse, "degenerate face",
+       "face 4 (line 15): has 2 vertices, at least 3 needed"},
+      {"open-box.off", ErrorCode::kInvalidMesh, "open",
+       "open mesh: edge (2, 0) of triangle 0 has no opposite triangle; 3 boundary edges in total"},
+      {"flipped-face.off", ErrorCode::kInvalidMesh, "flipped",
+       "triangles 2 and 3 both use edge (6, 4) in the same direction: inconsistent orientation (flipped faces?); 3 such edges in total"},
+      {"fin.off", ErrorCode::kInvalidMesh, "non-manifold",
+       "edge (4, 5) is shared by 3 triangles (non-manifold): triangles 2, 5, 12; 1 non-manifold edge in total; also 2 boundary edges"},
+      {"flat.off", ErrorCode::kInvalidMesh, "zero volume",
+       "volume is zero: signed volume 0 against a bounding box volume of 0 (flat, or shells that cancel)"},
   };
   const fs::path bad = fs::path(CHIHAT_TEST_DATA_DIR) / "bad";
   std::size_t files = 0;
@@ -905,12 +953,14 @@ TEST(MeshIoBadInput, CorpusOfHostileFiles) {
   }
   EXPECT_EQ(std::size(cases), files) << "every file in tests/data/bad needs a case here";
   for (const Case& c : cases) {
+    SCOPED_TRACE(std::string(c.file) + " (" + c.what + ")");
     const fs::path path = bad / c.file;
+    const auto start = std::chrono::steady_clock::now();
     auto solid = load_solid(path);
-    ASSERT_FALSE(solid.ok()) << c.file;
-    EXPECT_EQ(c.code, solid.error().code) << c.file << ": " << solid.error().message;
-    EXPECT_NE(std::string::npos, solid.error().message.find(c.substring)) << solid.error().message;
-    EXPECT_EQ(0u, solid.error().message.rfind(path.string() + ": ", 0)) << solid.error().message;
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
+    ASSERT_FALSE(solid.ok());
+    EXPECT_EQ(c.code, solid.error().code) << solid.error().message;
+    EXPECT_EQ(solid.error().message, path.string() + ": " + c.message);
     EXPECT_EQ(std::string::npos, solid.error().message.find('\n')) << solid.error().message;
   }
 }
