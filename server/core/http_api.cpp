@@ -793,7 +793,9 @@ Response post_transfer(Service& service, const Request& request) {
                           "transfer: " + message);
   };
   if (doc.is_discarded() || !doc.is_object()) return bad("body must be a JSON object");
-  for (const auto& [key, value] : doc.items()) {
+  for (const auto& item : doc.items()) {
+    // A named reference, not a structured binding: clang 14 (the fuzz build) cannot capture those.
+    const std::string& key = item.key();
     static const char* const kKnown[] = {"source", "target", "from_band", "to_band", "gain", "window", "format"};
     if (std::find_if(std::begin(kKnown), std::end(kKnown), [&](const char* k) { return key == k; }) ==
         std::end(kKnown)) {
