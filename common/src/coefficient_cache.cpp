@@ -38,7 +38,7 @@ constexpr auto kStaleTemporaryAge = std::chrono::minutes(10);
 // Bookkeeping per memory entry beyond the values (list node, map node, id string).
 constexpr std::size_t kMemoryEntryOverhead = 128;
 // While band files cannot be written, how often the condition is logged again.
-constexpr auto kFailureReminderInterval = std::chrono::seconds(60);
+constexpr auto kFailureReportInterval = std::chrono::seconds(60);
 
 void append_number(std::string& s, double v) {
   char buffer[40];
@@ -308,8 +308,12 @@ struct CoefficientCache::State {
   // at a time (the server) shows up as b − 1, b, b + 1, ..., which the cost model weighs as a range.
   std::unordered_map<std::string, int> last_single;
   CacheStats stats;
-  std::uint64_t failures_at_episode_start = 0;  // stats.disk_write_failures when the episode began
+  // Reporting of failed writes (disk_store): when the last line was logged, the failure count
+  // then, and whether a logged failure still awaits its "written again" line.
+  bool failure_reported = false;
+  bool failure_unresolved = false;
   std::chrono::steady_clock::time_point last_failure_report{};
+  std::uint64_t failures_at_last_report = 0;
 
   void report(std::string_view line) const {
     if (options.diagnostics) options.diagnostics(line);
@@ -510,32 +514,30 @@ void CoefficientCache::State::disk_store(const std::string& key_text, const std:
                                                   std::string(kTempSuffix));
   auto fail = [&](const char* what, int error) {
     ::unlink(temp.c_str());
-    // A full disk fails every band of every stream: one line per episode (plus a reminder a
-    // minute at most), not one per band, so the log stays readable while serving from memory.
-    bool first = false, remind = false;
+    // A full disk fails every band of every stream, and small files may still fit between
+    // failures: one line a minute at most, not one per band or per flap, so the log stays
+    // readable while bands are served from memory.
+    bool log = false;
     std::uint64_t failed = 0;
     {
       std::lock_guard lock(mutex);
       ++stats.disk_write_failures;
+      stats.disk_write_failing = true;
       const auto now = std::chrono::steady_clock::now();
-      if (!stats.disk_write_failing) {
-        stats.disk_write_failing = true;
-        failures_at_episode_start = stats.disk_write_failures - 1;
-        first = true;
+      if (!failure_reported || now - last_failure_report >= kFailureReportInterval) {
+        log = true;
+        failure_reported = true;
         last_failure_report = now;
-      } else if (now - last_failure_report >= kFailureReminderInterval) {
-        remind = true;
-        last_failure_report = now;
+        failed = stats.disk_write_failures - failures_at_last_report;
+        failures_at_last_report = stats.disk_write_failures;
       }
-      failed = stats.disk_write_failures - failures_at_episode_start;
+      failure_unresolved = failure_unresolved || log;
     }
-    if (first) {
+    if (log) {
       report("coefficient cache: " + temp.string() + ": " + what + " failed (" + errno_text(error) +
-             "); band not persisted, serving from memory; further failures are counted "
-             "(chihat_cache_disk_write_failures_total) until a write succeeds");
-    } else if (remind) {
-      report("coefficient cache: " + directory.string() + ": still cannot write band files (" + what + ": " +
-             errno_text(error) + "), " + std::to_string(failed) + " failed writes so far");
+             "); band not persisted, serving from memory (" + std::to_string(failed) +
+             " failed write(s) since the last report; counted in chihat_cache_disk_write_failures_total, "
+             "reported at most once a minute)");
     }
   };
   const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
@@ -559,21 +561,17 @@ void CoefficientCache::State::disk_store(const std::string& key_text, const std:
     ::close(dir_fd);
   }
   std::vector<std::string> problems;
-  std::uint64_t recovered_after = 0;
+  bool recovered = false;
   {
     std::lock_guard lock(mutex);
     ++stats.disk_writes;
-    if (stats.disk_write_failing) {
-      stats.disk_write_failing = false;
-      recovered_after = stats.disk_write_failures - failures_at_episode_start;
-    }
+    stats.disk_write_failing = false;
+    // Said once per reported failure, so a flapping disk logs one pair a minute at most.
+    recovered = std::exchange(failure_unresolved, false);
     disk_touch_locked(name, bytes.size());
     problems = disk_evict_locked();
   }
-  if (recovered_after > 0) {
-    report("coefficient cache: " + directory.string() + ": band files are written again, after " +
-           std::to_string(recovered_after) + " failed writes");
-  }
+  if (recovered) report("coefficient cache: " + directory.string() + ": band files are written again");
   for (const std::string& p : problems) report(p);
 }
 

@@ -118,6 +118,9 @@ std::string render_metrics(const Metrics& m, const MetricsSnapshot& s, const Ser
   e.one("chihat_cache_disk_writes_total", "counter", "Band files written.", d(s.cache.disk_writes));
   e.one("chihat_cache_disk_write_failures_total", "counter", "Band files that could not be written.",
         d(s.cache.disk_write_failures));
+  e.one("chihat_cache_disk_write_failing", "gauge",
+        "1 while band files cannot be written (disk full or failing; serving from memory), else 0.",
+        s.cache.disk_write_failing ? 1 : 0);
   e.one("chihat_cache_corrupt_files_total", "counter", "Damaged cache files found and deleted.",
         d(s.cache.corrupt_files));
   e.one("chihat_models", "gauge", "Models in the catalog.", static_cast<double>(s.models));

@@ -146,8 +146,9 @@ struct CacheStats {
   std::uint64_t memory_evictions = 0;
   std::uint64_t disk_writes = 0;
   std::uint64_t disk_write_failures = 0;
-  // True from a failed band-file write (disk full, EFBIG, EIO, ...) until the next one succeeds;
-  // only the first failure of such an episode is reported (then one reminder a minute at most).
+  // True from a failed band-file write (disk full, EFBIG, EIO, ...) until the next one succeeds.
+  // Failed writes are reported through diagnostics once a minute at most (with the count since
+  // the last report), and the next successful write after a report says so once.
   bool disk_write_failing = false;
   std::uint64_t disk_evictions = 0;
   std::uint64_t corrupt_files = 0;         // detected, reported and deleted
