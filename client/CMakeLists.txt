@@ -19,3 +19,4 @@ target_compile_definitions(chihat-client PRIVATE CHIHAT_VERSION="${PROJECT_VERSI
 install(TARGETS chihat-client RUNTIME DESTINATION bin)
 
 # Frontends with their own dependencies are added below this line (e.g. the viewer).
+add_subdirectory(viewer)
