@@ -48,3 +48,12 @@ add_executable(spectrum_bench spectrum_bench.cpp)
 target_link_libraries(spectrum_bench PRIVATE chihat::common PkgConfig::FFTW3 chihat::warnings)
 
 target_compile_definitions(spectrum_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# End to end on loopback: connect to first level of detail and to band 32 (docs/client.md).
+if(TARGET chihat-server AND TARGET chihat_client_core)
+  add_executable(stream_bench stream_bench.cpp)
+  target_link_libraries(stream_bench PRIVATE chihat::client_core chihat::warnings)
+  target_compile_definitions(stream_bench PRIVATE CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                  CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+  add_dependencies(stream_bench chihat-server)
+endif()

@@ -55,7 +55,7 @@ struct Args {
   double window_parameter = 0;
   std::vector<int> levels;
   double growth = 2.0;
-  int first_level = 2;
+  int first_level = LodScheduleOptions{}.first_level;
   double connect_timeout = 5;
   double read_timeout = 120;
   std::uint64_t rate = 0;
@@ -252,6 +252,7 @@ int main(int argc, char** argv) {
                   band, coefficients, static_cast<unsigned long long>(s.bytes_received), s.seconds_since_connect,
                   seconds, level->timings.fft_seconds, level->timings.window_seconds, level->isosurface.seconds,
                   level->mesh.triangles.size(), file.empty() ? "" : " -> ", file.c_str());
+      if (level->mesh.triangles.empty()) std::printf("          (empty: the band-limited indicator stays below 1/2)\n");
       std::fflush(stdout);
     }
     if (finished && scheduler->finished()) break;

@@ -17,6 +17,7 @@ Result<LodScheduler> LodScheduler::create(int first_band, int last_band, const L
   }
   LodScheduler s;
   if (!options.levels.empty()) {
+    s.explicit_levels_ = true;
     for (int level : options.levels) {
       if (level < 0 || level > kMaxSupportedBand) {
         return make_error(ErrorCode::kInvalidArgument,
@@ -54,10 +55,14 @@ Result<LodScheduler> LodScheduler::create(int first_band, int last_band, const L
 
 std::optional<int> LodScheduler::next(int complete_band, bool stream_finished) const {
   if (finished() || complete_band <= last_done_) return std::nullopt;
-  // The newest planned level that is held: older ones are overtaken and skipped.
+  // The newest planned level that is held: older ones are overtaken and skipped (explicit
+  // levels: the oldest not yet built).
   std::optional<int> pick;
   for (int level : planned_) {
-    if (level > last_done_ && level <= complete_band) pick = level;
+    if (level > last_done_ && level <= complete_band) {
+      pick = level;
+      if (explicit_levels_) break;
+    }
   }
   if (stream_finished && !pick && complete_band >= planned_.front()) {
     // The stream ended below the next planned level (cancelled, or ended early): the best held

@@ -230,9 +230,13 @@ class StreamClient {
 // completes. docs/client.md states the schedule and its measured costs.
 // Thread safety: none (one frontend thread owns it). Complexity: O(levels) per call.
 struct LodScheduleOptions {
-  int first_level = 2;   // bands below it are not worth a mesh (band 0 is a constant)
+  // Bands below it are rarely worth a mesh: band 0 is a constant, and χ_2 of a thin solid
+  // (knight-1k) stays below 1/2 everywhere.
+  int first_level = 4;
   double growth = 2.0;   // ratio between consecutive planned levels, >= 1.1
-  std::vector<int> levels;  // non-empty: exactly these bands (sorted, deduplicated, clamped)
+  // Non-empty: exactly these bands (sorted, deduplicated, clamped to the range), each built in
+  // turn once held — never skipped, since they were asked for by name.
+  std::vector<int> levels;
 };
 
 class LodScheduler {
@@ -256,6 +260,7 @@ class LodScheduler {
   LodScheduler() = default;
   std::vector<int> planned_;
   int last_done_ = -1;
+  bool explicit_levels_ = false;
 };
 
 }  // namespace chihat::client

@@ -1,0 +1,266 @@
+// stream_bench: end to end on loopback, from connect to the first level of detail and to band 32.
+//
+//   stream_bench [--mesh FILE] [--bands B (32)] [--encoding float32|float64|quantized16]
+//                [--server-workers N (2)] [--repeat R (3)]
+//
+// Starts chihat-server (CHIHAT_SERVER_PATH) on 127.0.0.1:0 over a directory holding only FILE
+// (default tests/data/reference/knight-1k.ply) with a fresh cache directory, then streams bands
+// 0..B with chihat::client::StreamClient and reconstructs on the LodScheduler's default
+// schedule, exactly as chihat-client does (levels 4, 8, 16, 32: each built on this thread
+// while the network thread keeps receiving). Rows:
+//   cold         the first stream: every band is computed by the server (ExactFrameEngine);
+//   warm memory  the same server again: bands from its in-memory cache (best of R);
+//   warm disk    a restarted server on the same cache directory: bands read from disk (best of R,
+//                restarting each time).
+// Columns: time from request() (resolve + connect + handshake included) to the first band, to
+// the first level of detail (band 4 reconstructed), to band B received and to level B
+// reconstructed, plus bytes. Reconstruction alone (FFT, window, isosurface per level for bands
+// 8..64) is bench/recon_bench, tabled in docs/reconstruction.md; not repeated here.
+
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "chihat/client/stream_client.hpp"
+#include "chihat/common/bands.hpp"
+#include "chihat/common/reconstruction.hpp"
+
+extern char** environ;
+
+namespace {
+
+using namespace chihat;
+using namespace chihat::client;
+using Clock = std::chrono::steady_clock;
+
+double since(Clock::time_point t0, Clock::time_point t) { return std::chrono::duration<double>(t - t0).count(); }
+
+class Server {
+ public:
+  Server(std::filesystem::path models, std::filesystem::path cache, int workers)
+      : models_(std::move(models)), cache_(std::move(cache)), workers_(workers) {}
+  ~Server() { stop(); }
+  // The port, or 0 when the server did not start.
+  int start() {
+    int out[2];
+    if (pipe(out) != 0) return 0;
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
+    posix_spawn_file_actions_addclose(&actions, out[0]);
+    std::vector<std::string> args = {CHIHAT_SERVER_PATH, "--models", models_.string(), "--cache-dir", cache_.string(),
+                                     "--port", "0", "--workers", std::to_string(workers_), "--rate-limit", "0",
+                                     "--max-band", "64", "--log-level", "error"};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const int rc = posix_spawn(&pid_, CHIHAT_SERVER_PATH, &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    close(out[1]);
+    if (rc != 0) {
+      close(out[0]);
+      return 0;
+    }
+    std::string text;
+    char buf[512];
+    const std::string prefix = "listening on http://127.0.0.1:";
+    for (;;) {
+      pollfd p{out[0], POLLIN, 0};
+      if (poll(&p, 1, 60000) <= 0) break;
+      const ssize_t n = read(out[0], buf, sizeof buf);
+      if (n <= 0) break;
+      text.append(buf, static_cast<std::size_t>(n));
+      if (const auto at = text.find(prefix); at != std::string::npos && text.find('\n', at) != std::string::npos) {
+        close(out[0]);
+        return std::atoi(text.c_str() + at + prefix.size());
+      }
+    }
+    close(out[0]);
+    return 0;
+  }
+  void stop() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGTERM);
+    int st = 0;
+    waitpid(pid_, &st, 0);
+    pid_ = -1;
+  }
+
+ private:
+  std::filesystem::path models_, cache_;
+  int workers_;
+  pid_t pid_ = -1;
+};
+
+struct Row {
+  double first_band = -1, first_level = -1, band_received = -1, level_done = -1;
+  int first_level_band = -1, levels = 0;
+  std::uint64_t bytes = 0;
+  std::string error;
+};
+
+Row stream_once(int port, const std::string& model, int top, BandEncoding encoding) {
+  Row row;
+  std::mutex m;
+  Clock::time_point t0{}, first_band{}, band_top{};
+  ClientOptions options;
+  options.url = *parse_server_url("ws://127.0.0.1:" + std::to_string(port));
+  options.read_timeout = std::chrono::minutes(30);
+  StreamClient client(options, [&](const ClientEvent& e) {
+    if (e.kind != ClientEvent::Kind::kBand) return;
+    std::lock_guard lock(m);
+    if (first_band == Clock::time_point{}) first_band = Clock::now();
+    if (e.band == top) band_top = Clock::now();
+  });
+  auto scheduler = *LodScheduler::create(0, top);
+  t0 = Clock::now();
+  if (auto gen = client.request({.model_id = model, .bands = {0, top}, .encoding = encoding, .selection = {},
+                                 .max_bytes_per_second = 0});
+      !gen) {
+    row.error = gen.error().message;
+    return row;
+  }
+  std::uint64_t seen = 0;
+  bool did_work = false;
+  for (;;) {
+    StreamSnapshot s = did_work ? client.snapshot() : client.wait_for_update(seen, std::chrono::milliseconds(500));
+    seen = s.version;
+    did_work = false;
+    if (s.state == StreamState::kFailed) {
+      row.error = s.message;
+      return row;
+    }
+    const bool finished = s.state == StreamState::kComplete;
+    const auto next = scheduler.next(s.complete_band, finished);
+    if (!next) {
+      if (finished) break;
+      continue;
+    }
+    did_work = true;
+    auto bands = client.bands_through(*next);
+    auto level = reconstruct(*bands, {.band = *next});
+    if (!level) {
+      row.error = level.error().message;
+      return row;
+    }
+    scheduler.mark_done(*next);
+    ++row.levels;
+    if (row.first_level < 0) {
+      row.first_level = since(t0, Clock::now());
+      row.first_level_band = *next;
+    }
+    if (*next == top) row.level_done = since(t0, Clock::now());
+    if (finished && scheduler.finished()) break;
+  }
+  const auto s = client.snapshot();
+  row.bytes = s.bytes_received;
+  std::lock_guard lock(m);
+  row.first_band = since(t0, first_band);
+  row.band_received = since(t0, band_top);
+  return row;
+}
+
+Row best(const std::vector<Row>& rows) {
+  Row b = rows.front();
+  for (const auto& r : rows) {
+    if (!r.error.empty()) return r;
+    if (r.level_done < b.level_done) b = r;
+  }
+  return b;
+}
+
+void print(const char* name, const Row& r, int top) {
+  if (!r.error.empty()) {
+    std::printf("| %s | error: %s |\n", name, r.error.c_str());
+    return;
+  }
+  std::printf("| %s | %.4f | %.4f (band %d) | %.4f | %.4f | %d | %.2f |\n", name, r.first_band, r.first_level,
+              r.first_level_band, r.band_received, r.level_done, r.levels, static_cast<double>(r.bytes) / 1e6);
+  (void)top;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::filesystem::path mesh = std::filesystem::path(CHIHAT_SOURCE_DIR) / "tests/data/reference/knight-1k.ply";
+  int top = 32, workers = 2, repeat = 3;
+  std::string encoding_name = "float32";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool has = i + 1 < argc;
+    if (a == "--mesh" && has) mesh = argv[++i];
+    else if (a == "--bands" && has) top = std::atoi(argv[++i]);
+    else if (a == "--encoding" && has) encoding_name = argv[++i];
+    else if (a == "--server-workers" && has) workers = std::atoi(argv[++i]);
+    else if (a == "--repeat" && has) repeat = std::max(1, std::atoi(argv[++i]));
+    else {
+      std::fprintf(stderr, "usage: stream_bench [--mesh FILE] [--bands B] [--encoding E] [--server-workers N] [--repeat R]\n");
+      return 2;
+    }
+  }
+  auto encoding = parse_band_encoding(encoding_name);
+  if (!encoding || top < 2 || top > 64 || workers < 1) {
+    std::fprintf(stderr, "stream_bench: bad --encoding, --bands (2..64) or --server-workers\n");
+    return 2;
+  }
+  std::random_device rd;
+  const auto root = std::filesystem::temp_directory_path() / ("chihat-stream-bench-" + std::to_string(rd()));
+  const auto models = root / "models", cache = root / "cache";
+  std::filesystem::create_directories(models);
+  std::filesystem::create_directories(cache);
+  std::error_code ec;
+  std::filesystem::copy_file(mesh, models / mesh.filename(), ec);
+  if (ec) {
+    std::fprintf(stderr, "stream_bench: cannot copy %s: %s\n", mesh.c_str(), ec.message().c_str());
+    return 1;
+  }
+  const std::string model = mesh.stem().string();
+
+  std::printf("stream_bench: %s, bands 0..%d (%zu coefficients), %s, server with %d workers, loopback; "
+              "levels on the default LOD schedule; seconds from request()\n\n",
+              mesh.filename().c_str(), top, cumulative_size(top), to_string(*encoding), workers);
+  std::printf("| cache | first band | first level | band %d received | level %d built | levels | MB received |\n"
+              "|---|---|---|---|---|---|---|\n", top, top);
+  int rc = 0;
+  {
+    Server server(models, cache, workers);
+    const int port = server.start();
+    if (port == 0) {
+      std::fprintf(stderr, "stream_bench: chihat-server did not start\n");
+      return 1;
+    }
+    const Row cold = stream_once(port, model, top, *encoding);
+    print("cold (computed)", cold, top);
+    std::vector<Row> warm;
+    for (int r = 0; r < repeat; ++r) warm.push_back(stream_once(port, model, top, *encoding));
+    print("warm (memory cache)", best(warm), top);
+    rc |= !cold.error.empty() || !best(warm).error.empty();
+  }
+  std::vector<Row> disk;
+  for (int r = 0; r < repeat; ++r) {
+    Server server(models, cache, workers);
+    const int port = server.start();
+    if (port == 0) {
+      std::fprintf(stderr, "stream_bench: chihat-server did not restart\n");
+      return 1;
+    }
+    disk.push_back(stream_once(port, model, top, *encoding));
+  }
+  print("warm (disk cache, fresh server)", best(disk), top);
+  rc |= !best(disk).error.empty();
+  std::filesystem::remove_all(root, ec);
+  return rc;
+}

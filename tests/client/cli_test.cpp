@@ -1,0 +1,205 @@
+// chihat-client run as a process against chihat-server (child process, ephemeral port).
+
+#include <nlohmann/json.hpp>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <algorithm>
+#include <sstream>
+
+#include "chihat/common/band_codec.hpp"
+#include "chihat/common/mesh_check.hpp"
+#include "client_test_support.hpp"
+
+namespace chihat::client {
+namespace {
+
+using namespace std::chrono_literals;
+
+struct Run {
+  int status = -1;
+  std::string out;
+};
+
+Run run_client(const std::vector<std::string>& args) {
+  test::ChildProcess p;
+  Run r;
+  if (!p.start(CHIHAT_CLIENT_PATH, args)) return r;
+  r.out = p.read_all(120s);
+  r.status = p.wait();
+  return r;
+}
+
+std::vector<nlohmann::json> json_lines(const std::string& out) {
+  std::vector<nlohmann::json> lines;
+  std::istringstream in(out);
+  std::string line;
+  while (std::getline(in, line)) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    EXPECT_FALSE(j.is_discarded()) << "not JSON: " << line;
+    if (!j.is_discarded()) lines.push_back(j);
+  }
+  return lines;
+}
+
+int unused_port() {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+  socklen_t len = sizeof addr;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  ::close(fd);
+  return ntohs(addr.sin_port);
+}
+
+class ClientCli : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_TRUE(server_.start()); }
+  test::ServerProcess server_;
+};
+
+TEST_F(ClientCli, WritesClosedLevelsAndPrintsOneLinePerLevel) {
+  test::TempDir out("chihat-client-cli-");
+  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:12", "--out", out.path().string()});
+  ASSERT_EQ(r.status, 0) << r.out;
+  std::size_t level_lines = 0;
+  std::istringstream in(r.out);
+  std::string line;
+  while (std::getline(in, line)) level_lines += line.rfind("band ", 0) == 0;
+  EXPECT_EQ(level_lines, 3u) << r.out;  // 4, 8, 12
+  EXPECT_NE(r.out.find("coefficients"), std::string::npos);
+  EXPECT_NE(r.out.find("bytes received"), std::string::npos);
+  EXPECT_NE(r.out.find("s since connect"), std::string::npos);
+  EXPECT_NE(r.out.find("reconstruction"), std::string::npos);
+  EXPECT_NE(r.out.find("complete: bands 0..12"), std::string::npos) << r.out;
+  for (int b : {4, 8, 12}) {
+    char name[32];
+    std::snprintf(name, sizeof name, "knight-1k-b%03d.ply", b);
+    const auto path = out.path() / name;
+    ASSERT_TRUE(std::filesystem::exists(path)) << path;
+    auto solid = load_solid(path);
+    ASSERT_TRUE(solid.ok()) << path << ": " << solid.error().message;  // closed, oriented, positive volume
+    EXPECT_GT(solid->report.volume, 0);
+  }
+  // No temporary files left behind by the atomic writes.
+  for (const auto& entry : std::filesystem::directory_iterator(out.path())) {
+    EXPECT_EQ(entry.path().extension(), ".ply") << entry.path();
+  }
+}
+
+TEST_F(ClientCli, JsonLinesCarryTheFields) {
+  test::TempDir out("chihat-client-cli-");
+  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:10", "--encoding", "quantized16", "--json",
+                             "--format", "obj", "--levels", "3,10", "--out", out.path().string()});
+  ASSERT_EQ(r.status, 0) << r.out;
+  const auto lines = json_lines(r.out);
+  ASSERT_EQ(lines.size(), 3u) << r.out;
+  const int bands[] = {3, 10};
+  double last_seconds = 0;
+  for (int i = 0; i < 2; ++i) {
+    const auto& j = lines[static_cast<std::size_t>(i)];
+    EXPECT_EQ(j["event"], "level");
+    EXPECT_EQ(j["band"], bands[i]);
+    EXPECT_EQ(j["coefficients"], cumulative_size(bands[i]));
+    EXPECT_GT(j["bytes_received"].get<std::uint64_t>(), 0u);
+    EXPECT_GE(j["received_band"].get<int>(), bands[i]);
+    EXPECT_GE(j["seconds_since_connect"].get<double>(), last_seconds);
+    last_seconds = j["seconds_since_connect"].get<double>();
+    for (const char* key : {"reconstruction_seconds", "fft_seconds", "window_seconds", "isosurface_seconds"}) {
+      EXPECT_GE(j[key].get<double>(), 0) << key;
+    }
+    EXPECT_GT(j["triangles"].get<std::size_t>(), 0u);
+    const std::string file = j["file"];
+    EXPECT_EQ(std::filesystem::path(file).extension(), ".obj");
+    EXPECT_TRUE(load_solid(file).ok()) << file;
+  }
+  EXPECT_EQ(lines[2]["event"], "complete");
+  EXPECT_EQ(lines[2]["coefficients"], cumulative_size(10));
+  std::size_t payload = 0;
+  for (int b = 0; b <= 10; ++b) payload += encoded_size(BandEncoding::kQuantized16, band_size(b));
+  EXPECT_EQ(lines[2]["payload_bytes"], payload);
+}
+
+TEST_F(ClientCli, UnknownModel) {
+  const auto r = run_client({server_.url(), "no-such-model", "--bands", "0:4"});
+  EXPECT_EQ(r.status, 4) << r.out;
+  EXPECT_NE(r.out.find("model 'no-such-model' not found"), std::string::npos) << r.out;
+}
+
+TEST_F(ClientCli, BandAboveTheModelsMax) {
+  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:40"});
+  EXPECT_EQ(r.status, 2) << r.out;
+  EXPECT_NE(r.out.find("served up to band 24"), std::string::npos) << r.out;
+}
+
+TEST_F(ClientCli, BrokenStreamWithoutReconnect) {
+  test::ChildProcess client;
+  ASSERT_TRUE(client.start(CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:20", "--encoding",
+                                                "float64", "--rate", "30000", "--json"}));
+  // The first level (band 4) proves the stream is running; then the server dies.
+  auto line = client.read_line(30s);
+  ASSERT_TRUE(line) << "no level line";
+  EXPECT_NE(line->find("\"band\":4"), std::string::npos) << *line;
+  server_.kill();
+  const std::string out = client.read_all(30s);
+  EXPECT_EQ(client.wait(), 5) << out;
+  EXPECT_NE(out.find("stream broken after band"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"event\":\"error\""), std::string::npos) << out;
+}
+
+TEST_F(ClientCli, ReconnectResumesAndFinishes) {
+  test::TempDir out("chihat-client-cli-");
+  test::ChildProcess client;
+  ASSERT_TRUE(client.start(CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:16", "--encoding",
+                                                "float64", "--rate", "40000", "--json", "--reconnect", "10",
+                                                "--out", out.path().string()}));
+  auto line = client.read_line(30s);
+  ASSERT_TRUE(line) << "no level line";
+  ASSERT_TRUE(server_.restart());
+  const std::string all = client.read_all(60s);
+  ASSERT_EQ(client.wait(), 0) << all;
+  const auto lines = json_lines(all);
+  ASSERT_FALSE(lines.empty());
+  const auto& done = lines.back();
+  EXPECT_EQ(done["event"], "complete");
+  EXPECT_GE(done["reconnects"].get<int>(), 1) << all;
+  EXPECT_EQ(done["coefficients"], cumulative_size(16)) << "each band once";
+  EXPECT_TRUE(std::filesystem::exists(out.path() / "knight-1k-b016.ply"));
+}
+
+TEST(ClientCliNoServer, UnreachableServer) {
+  const int port = unused_port();
+  const auto r = run_client({"ws://127.0.0.1:" + std::to_string(port), "knight-1k", "--connect-timeout", "2"});
+  EXPECT_EQ(r.status, 3) << r.out;
+  EXPECT_NE(r.out.find("cannot reach server"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("127.0.0.1:" + std::to_string(port)), std::string::npos) << r.out;
+  // One line.
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+}
+
+TEST(ClientCliNoServer, BadArguments) {
+  const std::vector<std::vector<std::string>> cases = {
+      {"ftp://h:1", "m"},
+      {"ws://h:1", "m", "--bands", "9:3"},
+      {"ws://h:1", "m", "--selection", "box:1,2"},
+      {"ws://h:1", "m", "--encoding", "float16"},
+      {"ws://h:1", "m", "--format", "stl"},
+      {"ws://h:1", "bad id!"},
+      {"ws://h:1"},
+  };
+  for (const auto& args : cases) {
+    const auto r = run_client(args);
+    EXPECT_EQ(r.status, 2) << args.back() << ": " << r.out;
+    EXPECT_FALSE(r.out.empty());
+  }
+  const auto help = run_client({"--help"});
+  EXPECT_EQ(help.status, 0);
+  EXPECT_NE(help.out.find("--reconnect"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace chihat::client
