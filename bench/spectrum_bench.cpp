@@ -245,6 +245,7 @@ chihat::TriangleMesh split4(const chihat::TriangleMesh& in) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // rows appear as they are measured, also in a pipe
   std::filesystem::path dir = std::filesystem::path(CHIHAT_SOURCE_DIR) / ".." / "shared" / "meshes";
   std::vector<int> bands = {16, 32, 64};
   int sample_size = 200;
@@ -285,8 +286,10 @@ int main(int argc, char** argv) {
   std::printf("spectrum_bench: %d threads; times are wall seconds for all (2K+1)^3 coefficients;\n"
               "(a),(c) timed on a sample of k and scaled to the (2K+1)^3/2 canonical coefficients; errors = max |dF|/V on the sample\n\n",
               threads);
-  std::printf("| mesh | T | K | (a) paper, scaled | (a) err | (b) voxel+r2c | (b) err | (c) exact, scaled | (d) engine first | (d) engine | (d) err | (d) w / n / M | (d) MB | (b) MB | (a)/(d) | (c)/(d) | (b)/(d) |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  if (sigmas.empty()) {
+    std::printf("| mesh | T | K | (a) paper, scaled | (a) err | (b) voxel+r2c | (b) err | (c) exact, scaled | (d) engine first | (d) engine | (d) err | (d) w / n / M | (d) MB | (b) MB | (a)/(d) | (c)/(d) | (b)/(d) |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  }
   std::mt19937_64 rng(2024);
   struct Job {
     std::string name;
