@@ -32,13 +32,14 @@
 // fourier_coefficients). band_size(b) ≈ 2π b².
 //
 // Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
-// (SpectrumEngine::estimated_seconds against kFrameNsPerPair, docs/spectrum-engine.md §"cache")
-// compares the exact engine on the missing bands with one SpectrumEngine run for all |k|∞ <= K
-// (K = the range's last band for bands(); for band(b) the next of 16, 32, 64 at or above b, the
-// bands other than b then being stored as a prefetch, weighed against band b alone — or against
-// b..K when the previous band() of the model asked for b − 1, as a streaming client does). When the spectrum is cheaper, the bands
-// are sliced from it and are within spectrum_tolerance·V/L³ of the exact values instead of at
-// rounding level. Progress is then coarse: the first missing band arrives after the whole
+// (SpectrumEngine::estimated_seconds × kFillMargin against estimated_frame_seconds,
+// docs/spectrum-engine.md §9) compares the exact engine on the missing bands with one
+// SpectrumEngine run for all |k|∞ <= K (K = the range's last band for bands(); for band(b) the
+// next of 16, 32, 64 at or above b, the other bands then stored as a prefetch, weighed against
+// band b alone — or against b..K, within spectrum_walk_latency × band b, when the previous
+// band() of the model asked for b − 1, as a streaming client does). When the spectrum is
+// cheaper, the bands are sliced from it and are within spectrum_tolerance·V/L³ of the exact
+// values instead of at rounding level. Progress is then coarse: the first missing band arrives after the whole
 // spectrum (seconds for 100k triangles at K = 64), the rest at once. Selections and edits
 // always use the exact engines.
 
