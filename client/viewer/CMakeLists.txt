@@ -38,9 +38,9 @@ option(CHIHAT_BUILD_VIEWER "Build chihat-view (needs GLFW, OpenGL, Dear ImGui, g
 if(NOT CHIHAT_BUILD_VIEWER)
   if(_viewer_missing)
     list(JOIN _viewer_missing ", " _viewer_missing_text)
-    message(STATUS "chihat-view: skipped, missing ${_viewer_missing_text} (scripts/setup --with-viewer installs them)")
+    message(STATUS "chihat-view and its test: skipped, missing ${_viewer_missing_text} (scripts/setup --with-viewer installs them)")
   else()
-    message(STATUS "chihat-view: skipped (CHIHAT_BUILD_VIEWER=OFF)")
+    message(STATUS "chihat-view and its test: skipped (CHIHAT_BUILD_VIEWER=OFF)")
   endif()
   return()
 endif()
@@ -59,10 +59,4 @@ add_executable(chihat-view main.cpp render.cpp)
 target_link_libraries(chihat-view PRIVATE chihat_viewer_core glfw OpenGL::GL PkgConfig::IMGUI PkgConfig::STB
                                           CLI11::CLI11 chihat::warnings)
 install(TARGETS chihat-view RUNTIME DESTINATION bin)
-message(STATUS "chihat-view: building")
-
-# The viewer's test lives with the suite but is added from here, so that it exists exactly when
-# the viewer does, whatever the order of the top-level add_subdirectory calls.
-if(CHIHAT_BUILD_TESTS)
-  add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/../../tests/viewer ${CMAKE_BINARY_DIR}/tests/viewer)
-endif()
+message(STATUS "chihat-view: building (its test: tests/viewer, added by tests/CMakeLists.txt when this target exists)")

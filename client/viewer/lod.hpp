@@ -6,7 +6,8 @@
 // Units: positions in mesh units; LodMesh stores them as float32 relative to an origin (the model
 // frame's centre) so that the GPU keeps its precision. Times in seconds (steady clock).
 // Ownership: LodWorker borrows its BandSource (which must outlive it); LodMesh results are shared,
-// immutable. Thread safety: every BandSource, BandStore and LodWorker member may be called from any thread.
+// immutable. Thread safety: every BandSource, BandStore and LodWorker member may be called from
+// any thread.
 
 #include <chrono>
 #include <complex>

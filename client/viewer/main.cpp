@@ -52,6 +52,9 @@ struct Options {
   bool panel = false;
   bool overlay = false;
   double yaw = std::nan(""), pitch = std::nan("");
+  double zoom = 1;
+  std::string view_mode = "whole";
+  std::string box;  // fractions of the bounding box: x0,y0,z0,x1,y1,z1
 };
 
 std::string glfw_error_text;
@@ -141,6 +144,7 @@ class App {
   Clock::time_point camera_still_since_ = Clock::now();
   float settle_seconds_ = 0.6f;
   std::string request_status_;
+  std::uint64_t view_generation_ = 0;  // the stream requested for the current mode (0: the first)
 
   // Screenshot state.
   Clock::time_point start_ = Clock::now();
@@ -221,6 +225,24 @@ int App::open_source() {
     source_ = network_.get();
     title_ = opt_.model + " @ " + url->text();
   }
+  if (opt_.view_mode == "frustum") mode_ = ViewMode::kFrustum;
+  else if (opt_.view_mode == "box") mode_ = ViewMode::kBox;
+  else if (opt_.view_mode != "whole") return fail("--view-mode '" + opt_.view_mode + "': expected whole, frustum or box", kExitUsage);
+  if (mode_ != ViewMode::kWhole && !network_) return fail("--view-mode " + opt_.view_mode + " needs a server (URL MODEL)", kExitUsage);
+  if (!opt_.box.empty()) {
+    float v[6];
+    char extra = 0;
+    if (std::sscanf(opt_.box.c_str(), "%f,%f,%f,%f,%f,%f%c", &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &extra) != 6 ||
+        !std::all_of(v, v + 6, [](float x) { return x >= 0.0f && x <= 1.0f; })) {
+      return fail("--box '" + opt_.box + "': expected six fractions x0,y0,z0,x1,y1,z1 in [0, 1]", kExitUsage);
+    }
+    for (int i = 0; i < 3; ++i) {
+      box_.min[i] = v[i];
+      box_.max[i] = v[3 + i];
+    }
+    last_box_ = box_;
+  }
+  if (!(opt_.zoom > 0.01 && opt_.zoom <= 100)) return fail("--zoom must be in (0.01, 100]", kExitUsage);
   if (original_) show_original_ = opt_.overlay;
   return 0;
 }
@@ -288,7 +310,8 @@ void App::frame_camera() {
     camera_.orbit(std::isnan(opt_.yaw) ? 0.0f : static_cast<float>(opt_.yaw * M_PI / 180.0) - 0.6f,
                   std::isnan(opt_.pitch) ? 0.0f : static_cast<float>(opt_.pitch * M_PI / 180.0) - 0.35f);
   }
-  requested_camera_ = last_camera_ = camera_;
+  if (opt_.zoom != 1) camera_.zoom(static_cast<float>(opt_.zoom));
+  last_camera_ = camera_;
   camera_framed_ = true;
   // The overlay shares the levels' origin, known only now for a stream (the model info's frame).
   if (original_) {
@@ -387,8 +410,10 @@ void App::update_view_dependent() {
     last_box_ = box_;
     box_still_since_ = now;
   }
-  const bool settled = std::chrono::duration<float>(now - camera_still_since_).count() >= settle_seconds_ &&
-                       std::chrono::duration<float>(now - box_still_since_).count() >= settle_seconds_;
+  // A screenshot does not move: its view is settled at once.
+  const float settle = opt_.screenshot.empty() ? settle_seconds_ : 0.0f;
+  const bool settled = std::chrono::duration<float>(now - camera_still_since_).count() >= settle &&
+                       std::chrono::duration<float>(now - box_still_since_).count() >= settle;
   bool stale = mode_ != requested_mode_;
   if (mode_ == ViewMode::kFrustum && !camera_.same_pose(requested_camera_)) stale = true;
   if (mode_ == ViewMode::kBox && !(box_ == requested_box_)) stale = true;
@@ -397,6 +422,7 @@ void App::update_view_dependent() {
   glfwGetFramebufferSize(window_, &w, &h);
   Result<std::uint64_t> g = network_->request(view_selection(static_cast<float>(w) / static_cast<float>(std::max(h, 1))));
   request_status_ = g ? "requested stream " + std::to_string(*g) : "request refused: " + g.error().message;
+  if (g) view_generation_ = *g;
   requested_mode_ = mode_;
   requested_camera_ = camera_;
   requested_box_ = box_;
@@ -504,7 +530,10 @@ int App::screenshot_step() {
     return fail("the stream ended (" + f.status + ") before band " + std::to_string(want));
   }
   if (worker_ && !worker_->error().empty()) return fail(worker_->error());
-  if (!shown_ || shown_->band != want || !camera_framed_) {
+  // With a view-dependent mode the first stream (whole model, requested before the camera was
+  // known) does not count: only the one requested for the view.
+  const bool view_ready = mode_ == ViewMode::kWhole || (view_generation_ != 0 && shown_ && shown_->generation == view_generation_);
+  if (!shown_ || shown_->band != want || !camera_framed_ || !view_ready) {
     if (std::chrono::duration<double>(Clock::now() - start_).count() > opt_.timeout) {
       return fail("timed out after " + std::to_string(opt_.timeout) + " s waiting for band " + std::to_string(want) +
                       " (" + f.status + ", bands 0.." + std::to_string(source_->contiguous_band()) + " held)",
@@ -530,8 +559,13 @@ int App::screenshot_step() {
   const std::vector<std::uint8_t> rgba = target_->read_rgba();
   OffscreenTarget::unbind();
   if (Result<bool> w = write_png(opt_.screenshot, rgba, shot_width_, shot_height_); !w) return fail(w.error().message);
-  std::printf("wrote %s: band %d, %zu triangles, %zu coefficients, reconstruction %.3f s\n", opt_.screenshot.c_str(),
-              shown_->band, shown_->triangles(), shown_->coefficients, shown_->seconds);
+  std::string selection;
+  if (network_) {
+    const std::string hash = network_->snapshot().selection_hash;
+    if (!hash.empty()) selection = ", selection " + hash;
+  }
+  std::printf("wrote %s: band %d, %zu triangles, %zu coefficients, reconstruction %.3f s%s\n", opt_.screenshot.c_str(),
+              shown_->band, shown_->triangles(), shown_->coefficients, shown_->seconds, selection.c_str());
   if (shown_->triangles() == 0) {
     std::fprintf(stderr, "chihat-view: note: band %d has no isosurface (the band-limited indicator stays below 1/2 "
                          "everywhere); the picture shows the background only\n", shown_->band);
@@ -561,6 +595,7 @@ int App::run() {
     frame_camera();
     update_lod();
     if (!opt_.screenshot.empty()) {
+      if (camera_framed_) update_view_dependent();
       status = screenshot_step();
       continue;
     }
@@ -628,6 +663,9 @@ int main(int argc, char** argv) {
   app.add_flag("--panel", o.panel, "screenshot: draw the panel too");
   app.add_option("--yaw", o.yaw, "initial camera yaw, degrees");
   app.add_option("--pitch", o.pitch, "initial camera pitch, degrees");
+  app.add_option("--zoom", o.zoom, "initial camera distance factor (< 1: closer; default 1 frames the model)");
+  app.add_option("--view-mode", o.view_mode, "view-dependent stream: whole (default), frustum (the view) or box");
+  app.add_option("--box", o.box, "the box of --view-mode box as fractions of the bounding box: x0,y0,z0,x1,y1,z1");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

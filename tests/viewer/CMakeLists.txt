@@ -1,6 +1,6 @@
 # chihat_viewer_tests: chihat-view under xvfb-run against a real chihat-server child process
-# (screenshots decoded with stb_image) and offline. Added from client/viewer/CMakeLists.txt, so
-# only when the viewer is built; skipped with a message when xvfb-run is missing.
+# (screenshots decoded with stb_image) and offline. Added by tests/CMakeLists.txt only when the
+# chihat-view target exists; skipped with a message when xvfb-run is missing.
 find_program(CHIHAT_XVFB_RUN xvfb-run)
 if(NOT CHIHAT_XVFB_RUN)
   message(STATUS "chihat_viewer_tests: skipped, xvfb-run not found (xvfb and xauth: scripts/setup --with-viewer)")

@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -27,6 +28,7 @@
 #include <vector>
 
 #include "camera.hpp"
+#include "chihat/common/band_file.hpp"
 #include "chihat/common/bands.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/selection.hpp"
@@ -275,6 +277,30 @@ TEST(ViewerScreenshot, StreamedLevelsAreDrawnAndChangeAsBandsArrive) {
   EXPECT_EQ(files, 2u);
 }
 
+// The view-dependent mode: the stream is re-requested with the frustum of the (zoomed-in) view
+// or a box, the server answers with a selection, and the level differs from the whole model's.
+TEST(ViewerScreenshot, ViewDependentStreamsCarryASelection) {
+  ServerProcess server;
+  ASSERT_GT(server.port(), 0) << "chihat-server did not print its port";
+  TempDir out;
+  std::map<std::string, Image> images;
+  for (const std::string mode : {"whole", "frustum", "box"}) {
+    const fs::path png = out.path() / (mode + ".png");
+    std::vector<std::string> args = {server.url(), "spot-6k", "--bands", "0:8", "--screenshot", png.string(),
+                                     "--size", "200x150", "--zoom", "0.45", "--view-mode", mode, "--timeout", "30"};
+    if (mode == "box") args.insert(args.end(), {"--box", "0,0,0,0.5,1,1"});
+    const ProcessResult r = run_process(under_xvfb(args), 60s);
+    ASSERT_EQ(r.exit_code, 0) << mode << ": " << r.output;
+    EXPECT_EQ(r.output.find(", selection ") != std::string::npos, mode != "whole") << mode << ": " << r.output;
+    std::optional<Image> image = load_png(png);
+    ASSERT_TRUE(image) << mode;
+    images[mode] = *image;
+  }
+  EXPECT_GT(difference_share(images["whole"], images["frustum"]), 0.01);
+  EXPECT_GT(difference_share(images["whole"], images["box"]), 0.01);
+  EXPECT_GT(foreground_share(images["box"]), 0.02);
+}
+
 TEST(ViewerScreenshot, OfflineMeshWithOverlay) {
   TempDir out;
   const fs::path plain = out.path() / "mesh.png", overlay = out.path() / "overlay.png";
@@ -292,6 +318,26 @@ TEST(ViewerScreenshot, OfflineMeshWithOverlay) {
   EXPECT_EQ(a->width, 256);
   EXPECT_GT(foreground_share(*a), 0.05);
   EXPECT_GT(difference_share(*a, *b), 0.005) << "the overlay of the original mesh changes the picture";
+}
+
+TEST(ViewerScreenshot, OfflineBandFile) {
+  Result<SolidMesh> solid = load_solid(data_dir() / "reference" / "torus-32x16.off");
+  ASSERT_TRUE(solid) << solid.error().message;
+  Result<ModelFrame> frame = ModelFrame::around(solid->report.bbox);
+  ASSERT_TRUE(frame);
+  Result<ModelBands> bands = compute_bands(solid->mesh, *frame, 10);
+  ASSERT_TRUE(bands) << bands.error().message;
+  TempDir out;
+  const fs::path file = out.path() / "torus.chb", png = out.path() / "torus.png";
+  ASSERT_TRUE(save_bands(*bands, file));
+  const ProcessResult r = run_process(
+      under_xvfb({"--bands-file", file.string(), "--at-band", "6", "--screenshot", png.string(), "--size", "200x200"}),
+      60s);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("band 6,"), std::string::npos) << r.output;
+  const std::optional<Image> image = load_png(png);
+  ASSERT_TRUE(image);
+  EXPECT_GT(foreground_share(*image), 0.05);
 }
 
 TEST(ViewerErrors, NoDisplayIsOneLineAndExitOne) {
