@@ -462,7 +462,7 @@ void App::draw_panel() {
   ImGui::Text("bands received  %d (range %d..%d)", f.bands_received, f.first_band, f.last_band);
   ImGui::Text("coefficients    %zu", f.coefficients);
   ImGui::Text("payload bytes   %s", f.bytes ? human_bytes(f.bytes).c_str() : "- (local)");
-  ImGui::Text("time            %.2f s", f.seconds);
+  ImGui::Text("time            %.3f s", f.seconds);
   if (network_) {
     const client::StreamSnapshot s = network_->snapshot();
     if (s.first_band_seconds) ImGui::Text("first band      %.3f s", *s.first_band_seconds);
