@@ -189,8 +189,8 @@ class StreamClient {
   // Ends the current stream, if any (CancelStream on the open connection; its late bands are
   // ignored), and starts a new one on the same connection when it is open, else on a new one.
   // Returns the new generation. kInvalidArgument, without touching the current stream, for a
-  // bad model id, range, selection (validate()) or max_bytes_per_second; kInvalidArgument after
-  // stop(). Does not block on the network.
+  // bad model id, range or selection (validate()); kInvalidArgument after stop(). Does not
+  // block on the network.
   Result<std::uint64_t> request(StreamRequestOptions request);
   // Cancels the current stream (state kCancelled at once; the connection stays open). No-op
   // when none is open.
