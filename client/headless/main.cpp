@@ -166,6 +166,9 @@ int main(int argc, char** argv) {
   request.encoding = *encoding;
   request.selection = std::move(*selection);
   request.max_bytes_per_second = a.rate;
+  // Levels report the time they were ready (written) since the request: the snapshot's clock
+  // stops when the stream completes, and levels may still be built after that.
+  const auto t0 = std::chrono::steady_clock::now();
   auto gen = client.request(std::move(request));
   if (!gen) return usage_error(gen.error().message), kExitUsage;
 
@@ -227,6 +230,7 @@ int main(int argc, char** argv) {
     }
     scheduler->mark_done(band);
     ++levels_written;
+    const double ready = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::size_t coefficients = cumulative_size(band) - cumulative_size(s.bands.first - 1);
     if (a.json) {
       nlohmann::json j = {{"event", "level"},
@@ -234,7 +238,7 @@ int main(int argc, char** argv) {
                           {"coefficients", coefficients},
                           {"bytes_received", s.bytes_received},
                           {"payload_bytes", s.payload_bytes},
-                          {"seconds_since_connect", s.seconds_since_connect},
+                          {"seconds_since_connect", ready},
                           {"reconstruction_seconds", seconds},
                           {"fft_seconds", level->timings.fft_seconds},
                           {"window_seconds", level->timings.window_seconds},
@@ -249,7 +253,7 @@ int main(int argc, char** argv) {
     } else {
       std::printf("band %3d: %8zu coefficients, %10llu bytes received, %8.3f s since connect, reconstruction %.3f s "
                   "(fft %.3f, window %.3f, isosurface %.3f), %zu triangles%s%s\n",
-                  band, coefficients, static_cast<unsigned long long>(s.bytes_received), s.seconds_since_connect,
+                  band, coefficients, static_cast<unsigned long long>(s.bytes_received), ready,
                   seconds, level->timings.fft_seconds, level->timings.window_seconds, level->isosurface.seconds,
                   level->mesh.triangles.size(), file.empty() ? "" : " -> ", file.c_str());
       if (level->mesh.triangles.empty()) std::printf("          (empty: the band-limited indicator stays below 1/2)\n");
@@ -258,16 +262,19 @@ int main(int argc, char** argv) {
     if (finished && scheduler->finished()) break;
   }
   const StreamSnapshot s = client.snapshot();
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (a.json) {
     nlohmann::json j = {{"event", "complete"},        {"bands", {s.bands.first, s.bands.last}},
                         {"levels", levels_written},    {"coefficients", s.coefficients},
                         {"bytes_received", s.bytes_received}, {"payload_bytes", s.payload_bytes},
-                        {"seconds_since_connect", s.seconds_since_connect}, {"reconnects", s.reconnects},
+                        {"seconds_since_connect", total}, {"stream_seconds", s.seconds_since_connect},
+                        {"reconnects", s.reconnects},
                         {"first_band_seconds", s.first_band_seconds.value_or(-1.0)}};
     std::cout << j.dump() << std::endl;
   } else {
-    std::printf("complete: bands %d..%d, %zu coefficients, %llu bytes in %.3f s, %d levels, %d reconnects\n",
-                s.bands.first, s.bands.last, s.coefficients, static_cast<unsigned long long>(s.bytes_received),
+    std::printf("complete: bands %d..%d, %zu coefficients, %llu bytes in %.3f s (stream %.3f s), %d levels, "
+                "%d reconnects\n",
+                s.bands.first, s.bands.last, s.coefficients, static_cast<unsigned long long>(s.bytes_received), total,
                 s.seconds_since_connect, levels_written, s.reconnects);
   }
   client.stop();
