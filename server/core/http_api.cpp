@@ -65,8 +65,12 @@ Response make_response(const Service& service, const Request& request, http::sta
   return response;
 }
 
+// Strings in bodies can come from clients (query parameters echoed in errors, upload names) and
+// need not be UTF-8: dump() would throw on them; invalid bytes become U+FFFD instead.
+std::string dump_json(const json& body) { return body.dump(-1, ' ', false, json::error_handler_t::replace); }
+
 Response json_response(const Service& service, const Request& request, http::status status, const json& body) {
-  return make_response(service, request, status, body.dump(), "application/json");
+  return make_response(service, request, status, dump_json(body), "application/json");
 }
 
 // A chihat::Error as an HTTP status and code.
@@ -943,7 +947,7 @@ Response route(Service& service, const Request& request, const Target& target) {
 Response error_response(const Service& service, const Request& request, http::status status,
                         std::string_view code, std::string_view message) {
   Response r = make_response(service, request, status,
-                             json{{"code", code}, {"message", message}}.dump(), "application/json");
+                             dump_json(json{{"code", code}, {"message", message}}), "application/json");
   r.set(http::field::cache_control, "no-store");
   return r;
 }
