@@ -102,6 +102,7 @@ class App {
   void draw_scene(int width, int height, float aspect);
   void draw_panel();
   int screenshot_step();
+  void shutdown();
   int last_requested_band() const;
   Selection view_selection(float aspect) const;
 
@@ -118,6 +119,7 @@ class App {
   std::optional<BoundingBox> bbox_;
   std::string title_;
   std::optional<TriangleMesh> original_;
+  std::optional<client::ModelSummary> summary_;  // network: the model info, once known
 
   GLFWwindow* window_ = nullptr;
   bool imgui_ = false;
@@ -175,6 +177,10 @@ int App::open_source() {
   if (modes != 1) return fail("give either URL MODEL, --mesh FILE or --bands-file FILE (see --help)", kExitUsage);
   if (!opt_.url.empty() && opt_.model.empty()) return fail("URL given without MODEL (see --help)", kExitUsage);
 
+  if (opt_.view_mode == "frustum") mode_ = ViewMode::kFrustum;
+  else if (opt_.view_mode == "box") mode_ = ViewMode::kBox;
+  else if (opt_.view_mode != "whole") return fail("--view-mode '" + opt_.view_mode + "': expected whole, frustum or box", kExitUsage);
+  if (mode_ != ViewMode::kWhole && opt_.url.empty()) return fail("--view-mode " + opt_.view_mode + " needs a server (URL MODEL)", kExitUsage);
   std::optional<client::BandRange> range;
   if (!opt_.bands.empty()) {
     Result<client::BandRange> r = client::parse_band_range(opt_.bands);
@@ -220,15 +226,19 @@ int App::open_source() {
     ro.bands = range ? *range : client::BandRange{0, 24};
     ro.encoding = *encoding;
     network_ = std::make_unique<NetworkSource>(co, ro);
-    Result<std::uint64_t> g = network_->request(std::move(*selection));
-    if (!g) return fail(g.error().message, kExitUsage);
+    if (mode_ == ViewMode::kWhole) {
+      Result<std::uint64_t> g = network_->request(std::move(*selection));
+      if (!g) return fail(g.error().message, kExitUsage);
+    } else {
+      // The view's selection needs the model's frame before the first request: ask for the
+      // model info over HTTP (bounded by its timeout) instead of streaming the whole model first.
+      Result<client::ModelSummary> info = client::fetch_model_info(*url, opt_.model);
+      if (!info) return fail(info.error().message);
+      summary_ = *info;
+    }
     source_ = network_.get();
     title_ = opt_.model + " @ " + url->text();
   }
-  if (opt_.view_mode == "frustum") mode_ = ViewMode::kFrustum;
-  else if (opt_.view_mode == "box") mode_ = ViewMode::kBox;
-  else if (opt_.view_mode != "whole") return fail("--view-mode '" + opt_.view_mode + "': expected whole, frustum or box", kExitUsage);
-  if (mode_ != ViewMode::kWhole && !network_) return fail("--view-mode " + opt_.view_mode + " needs a server (URL MODEL)", kExitUsage);
   if (!opt_.box.empty()) {
     float v[6];
     char extra = 0;
@@ -293,10 +303,10 @@ int App::open_window() {
 void App::frame_camera() {
   if (camera_framed_) return;
   if (network_) {
-    const client::StreamSnapshot s = network_->snapshot();
-    if (!s.model) return;
-    origin_ = s.model->frame_centre;
-    bbox_ = BoundingBox{s.model->bbox_min, s.model->bbox_max};
+    if (!summary_) summary_ = network_->snapshot().model;
+    if (!summary_) return;
+    origin_ = summary_->frame_centre;
+    bbox_ = BoundingBox{summary_->bbox_min, summary_->bbox_max};
   }
   if (!bbox_) {
     std::optional<ModelFrame> frame = file_store_ ? file_store_->frame() : std::nullopt;
@@ -576,7 +586,10 @@ int App::screenshot_step() {
 int App::run() {
   if (int rc = open_source(); rc != 0) return rc;
   if (opt_.screenshot.empty() && opt_.at_band >= 0) return fail("--at-band needs --screenshot", kExitUsage);
-  if (int rc = open_window(); rc != 0) return rc;
+  if (int rc = open_window(); rc != 0) {
+    shutdown();
+    return rc;
+  }
   if (mesh_source_) mesh_source_->start();
   glfwGetCursorPos(window_, &last_x_, &last_y_);
   auto previous = Clock::now();
@@ -616,7 +629,12 @@ int App::run() {
     }
     glfwSwapBuffers(window_);
   }
-  // GL objects go while the context is current; the worker and sources join their threads.
+  shutdown();
+  return status;
+}
+
+// GL objects go while the context is current; the worker and sources join their threads.
+void App::shutdown() {
   worker_.reset();
   lod_gpu_.reset();
   original_gpu_.reset();
@@ -627,10 +645,11 @@ int App::run() {
     ImGui_ImplGlfw_Shutdown();
     ImGui::DestroyContext();
   }
+  imgui_ = false;
   if (network_) network_->stop();
-  glfwDestroyWindow(window_);
-  glfwTerminate();
-  return status;
+  if (window_) glfwDestroyWindow(window_);
+  window_ = nullptr;
+  glfwTerminate();  // also when glfwInit failed: GLFW allows it
 }
 
 }  // namespace

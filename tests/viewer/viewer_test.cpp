@@ -286,7 +286,9 @@ TEST(ViewerScreenshot, ViewDependentStreamsCarryASelection) {
   std::map<std::string, Image> images;
   for (const std::string mode : {"whole", "frustum", "box"}) {
     const fs::path png = out.path() / (mode + ".png");
-    std::vector<std::string> args = {server.url(), "spot-6k", "--bands", "0:8", "--screenshot", png.string(),
+    // Bands 0..6 only: the server computes a selection's bands with the fan of its triangles
+    // (~150 ns per triangle and coefficient), much slower than the whole model's.
+    std::vector<std::string> args = {server.url(), "spot-6k", "--bands", "0:6", "--screenshot", png.string(),
                                      "--size", "200x150", "--zoom", "0.45", "--view-mode", mode, "--timeout", "30"};
     if (mode == "box") args.insert(args.end(), {"--box", "0,0,0,0.5,1,1"});
     const ProcessResult r = run_process(under_xvfb(args), 60s);
