@@ -57,11 +57,14 @@ struct Options {
   std::string box;  // fractions of the bounding box: x0,y0,z0,x1,y1,z1
 };
 
+// GLFW reports errors through a C callback without user data; the last one is kept here (GUI
+// thread only: GLFW calls it from the thread that made the failing call) for the one-line exit.
 std::string glfw_error_text;
 void on_glfw_error(int code, const char* description) {
   glfw_error_text = std::string(description ? description : "unknown") + " (GLFW error " + std::to_string(code) + ")";
 }
 
+// Wheel steps since the last frame, consumed by handle_input (same thread, same reason).
 float scroll_accumulated = 0;
 void on_scroll(GLFWwindow*, double, double dy) { scroll_accumulated += static_cast<float>(dy); }
 
