@@ -149,6 +149,12 @@ Result<double> read_quantized16_scale(std::string_view payload, int band) {
     return make_error(ErrorCode::kParse,
                       band_prefix(band) + "quantized16 scale is not a finite non-negative number");
   }
+  // q · s must stay finite for every q the decoder accepts (fuzz_band_decode found s = 1.6e308
+  // decoding to inf); real scales are coefficient moduli, many orders of magnitude below this.
+  if (!std::isfinite(s * kQuantized16Levels)) {
+    return make_error(ErrorCode::kParse, band_prefix(band) + "quantized16 scale " + std::to_string(s) +
+                                             " is too large to decode (q * s would overflow)");
+  }
   return s;
 }
 
