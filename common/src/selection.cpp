@@ -111,6 +111,11 @@ Result<bool> validate(const Selection& selection, const SelectionOptions& option
           return invalid("empty or inverted range [" + std::to_string(r.begin) + ", " + std::to_string(r.end) + ")");
         }
       }
+      // UINT32_MAX has no half-open run (its end is 2^32): its canonical text would be an empty
+      // run that does not parse back (found by fuzz_client_message). No mesh has that triangle.
+      if (std::find(s.indices.begin(), s.indices.end(), UINT32_MAX) != s.indices.end()) {
+        return invalid("index 4294967295 is beyond any mesh (at most 4294967294)");
+      }
       return true;
     }
     case Selection::Kind::kBox: {
