@@ -22,6 +22,7 @@ add_executable(chihat_tests
   transfer_test.cpp
   recon_tool_test.cpp
   spectrum_engine_test.cpp
+  fuzz/fuzz_regression_test.cpp
 )
 target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
 target_compile_definitions(chihat_tests PRIVATE

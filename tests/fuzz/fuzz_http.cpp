@@ -22,12 +22,12 @@ namespace beast = boost::beast;
 
 namespace {
 
-void check_response(const Response& response, const std::string& where) {
+void check_response(const Response& response, const std::string& where, bool head = false) {
   const unsigned status = response.result_int();
   fuzz::require(status >= 200 && status < 600, where + ": status " + std::to_string(status));
   fuzz::require(status != 500, where + ": 500 (an exception escaped the route): " + response.body().substr(0, 300));
   fuzz::require(!response[http::field::server].empty(), where + ": no Server header");
-  if (status >= 400) {
+  if (status >= 400 && !head) {  // HEAD answers carry the GET headers without the body
     const auto body = nlohmann::json::parse(response.body(), nullptr, /*allow_exceptions=*/false);
     fuzz::require(body.is_object() && body.contains("code") && body["code"].is_string() && body.contains("message") &&
                       body["message"].is_string(),
@@ -71,7 +71,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return 0;
   }
   (void)needs_computation_thread(request);
-  check_response(handle_request(service, request, context), "handle_request");
+  check_response(handle_request(service, request, context), "handle_request", request.method() == http::verb::head);
   fuzz::reset_catalog(service);
   return 0;
 }

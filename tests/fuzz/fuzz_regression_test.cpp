@@ -1,0 +1,51 @@
+// Regression tests for the fuzzers' findings (docs/RELIABILITY.md, "Fuzzing"), as bytes: each
+// input that broke a property, and the exact answer it gets now. Run in the normal suite
+// (chihat_tests), not only under libFuzzer.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "chihat/common/band_codec.hpp"
+#include "chihat/common/bands.hpp"
+#include "chihat/common/selection.hpp"
+
+namespace chihat {
+namespace {
+
+// fuzz_band_decode / fuzz_server_message: a quantized16 payload whose scale is near DBL_MAX
+// decoded q = 32767 to inf (q * s overflows before the division).
+TEST(FuzzRegression, Quantized16ScaleThatWouldOverflowIsRefused) {
+  std::string payload(kQuantized16HeaderBytes + 4, '\0');
+  const double s = std::numeric_limits<double>::max() / 2;
+  std::memcpy(payload.data(), &s, sizeof s);  // little-endian host, as the layout
+  const std::int16_t q[2] = {32767, -32767};
+  std::memcpy(payload.data() + kQuantized16HeaderBytes, q, sizeof q);
+  auto values = decode_band(payload, BandEncoding::kQuantized16, 1, 0);
+  ASSERT_FALSE(values.ok());
+  EXPECT_EQ(values.error().code, ErrorCode::kParse);
+  EXPECT_EQ(values.error().message,
+            "band 0: quantized16 scale " + std::to_string(s) + " is too large to decode (q * s would overflow)");
+  // A large scale whose q * s stays finite still decodes, to finite values.
+  const double large = 1e300;
+  std::memcpy(payload.data(), &large, sizeof large);
+  auto ok = decode_band(payload, BandEncoding::kQuantized16, 1, 0);
+  ASSERT_TRUE(ok.ok()) << ok.error().message;
+  EXPECT_TRUE(std::isfinite((*ok)[0].real()) && std::isfinite((*ok)[0].imag()));
+}
+
+// fuzz_client_message: index 4294967295 validated, and its canonical text
+// "indices:4294967295..4294967295" did not parse back.
+TEST(FuzzRegression, IndexUint32MaxIsRefusedByValidate) {
+  auto valid = validate(Selection::indices({0, UINT32_MAX}));
+  ASSERT_FALSE(valid.ok());
+  EXPECT_EQ(valid.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(valid.error().message, "selection: index 4294967295 is beyond any mesh (at most 4294967294)");
+  EXPECT_TRUE(validate(Selection::indices({0, UINT32_MAX - 1})).ok());
+}
+
+}  // namespace
+}  // namespace chihat
