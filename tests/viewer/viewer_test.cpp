@@ -85,6 +85,17 @@ ProcessResult run_process(const std::vector<std::string>& args, std::chrono::sec
                                    [](const std::string& e) { return e.rfind("LSAN_OPTIONS=", 0) == 0; }),
                     env_storage.end());
   env_storage.push_back(lsan);
+  // Mesa's llvmpipe leaves ~112 bytes that LeakSanitizer attributes to no module (the driver is
+  // unloaded by then), so suppressions cannot name them: leak checking is off for the viewer
+  // runs under Xvfb only (ASan and UBSan stay on); runs without a display are still checked.
+  if (args[0] == CHIHAT_XVFB_RUN) {
+    std::string asan = "ASAN_OPTIONS=detect_leaks=0";
+    if (const char* existing = std::getenv("ASAN_OPTIONS")) asan = std::string("ASAN_OPTIONS=") + existing + ":detect_leaks=0";
+    env_storage.erase(std::remove_if(env_storage.begin(), env_storage.end(),
+                                     [](const std::string& e) { return e.rfind("ASAN_OPTIONS=", 0) == 0; }),
+                      env_storage.end());
+    env_storage.push_back(asan);
+  }
   std::vector<char*> envp;
   for (auto& e : env_storage) envp.push_back(e.data());
   envp.push_back(nullptr);
