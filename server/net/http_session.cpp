@@ -66,6 +66,10 @@ void HttpSession::do_read_header() {
   const ServerLimits& limits = context_.service.limits();
   parser_.emplace();
   parser_->header_limit(kHeaderLimit);
+  // Beast's default body limit (1 MB) is checked against Content-Length while the header is
+  // parsed: it would refuse every upload over 1 MB with a 400 before check_admission can apply
+  // the configured limits (413). The real per-request limit is set once the header is known.
+  parser_->body_limit(boost::none);
   stream_.expires_after(first_request_ ? limits.header_timeout : limits.keep_alive_timeout);
   http::async_read_header(stream_, buffer_, *parser_,
                           beast::bind_front_handler(&HttpSession::on_read_header, shared_from_this()));

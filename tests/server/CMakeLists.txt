@@ -4,6 +4,7 @@
 add_executable(chihat_server_tests
   core_test.cpp
   server_test.cpp
+  hostile_network_test.cpp
 )
 target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
                                                   GTest::gtest GTest::gtest_main chihat::warnings)
@@ -14,3 +15,16 @@ target_compile_definitions(chihat_server_tests PRIVATE
   CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
 add_dependencies(chihat_server_tests chihat-server)
 gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+
+# chihat_fault_tests: SIGKILL/restart cycles and a full disk against chihat-server child processes
+# (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs.
+add_executable(chihat_fault_tests fault_test.cpp)
+target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto GTest::gtest GTest::gtest_main
+                                                 chihat::warnings)
+target_include_directories(chihat_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(chihat_fault_tests PRIVATE
+  CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+  CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+add_dependencies(chihat_fault_tests chihat-server)
+gtest_discover_tests(chihat_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS "server;fault")

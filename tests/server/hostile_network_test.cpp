@@ -795,17 +795,15 @@ TEST(HostileNetwork, HostileQueriesAndHeadersGetPreciseErrors) {
   EXPECT_EQ(big.status(), 431u);
   EXPECT_EQ(big.message(), "request header over 8 KiB");
   server.after_row("9000-byte User-Agent");
-  // A body announced at 2 GB on a GET, and on an upload: refused before it is read. Beast's
-  // parser (default body limit 1 MB) refuses it while reading the header, before
-  // check_admission can answer 413: the answer is a 400 (docs/RELIABILITY.md lists this).
+  // A body announced at 2 GB on a GET, and on an upload: refused with 413 from the header alone,
+  // before any of it is read. (Beast's own 1 MB default used to answer 400 here and refuse every
+  // upload over 1 MB; the session lifts it so the configured limits apply.)
   for (const auto& [method, target] : {std::pair{"GET", "/healthz"}, std::pair{"PUT", "/v1/models/big"}}) {
     RawTcp raw(server.port());
     ASSERT_TRUE(raw.send(std::string(method) + " " + target + " HTTP/1.1\r\nHost: x\r\nContent-Length: 2000000000\r\n\r\n"));
     const std::string reply = raw.read_all(5s);
-    EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply.substr(0, 200);
-    EXPECT_NE(reply.find("{\"code\":\"bad_request\",\"message\":\"malformed HTTP request: body limit exceeded\"}"),
-              std::string::npos)
-        << reply;
+    EXPECT_EQ(reply.rfind("HTTP/1.1 413", 0), 0u) << reply.substr(0, 200);
+    EXPECT_NE(reply.find("bytes exceeds the limit of"), std::string::npos) << reply;
     server.after_row(std::string(method) + " announcing a 2 GB body");
   }
   // Bytes that are not UTF-8 in an echoed query parameter, and in an upload's display name:

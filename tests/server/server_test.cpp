@@ -25,6 +25,7 @@
 #include <google/protobuf/io/coded_stream.h>
 
 #include "chihat/common/band_codec.hpp"
+#include "chihat/common/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"
@@ -654,6 +655,23 @@ TEST(LiveServer, UploadOverTheNetworkNeedsTheTokenAndIsSizeLimited) {
   EXPECT_EQ(http_request(server.port(), http::verb::delete_, "/v1/models/cube2", {}, {auth}).response.result(),
             http::status::no_content);
   EXPECT_EQ(http_request(server.port(), http::verb::get, "/v1/models/cube2").response.result(), http::status::not_found);
+}
+
+// Uploads over Beast's own 1 MB body default are accepted up to the configured limit (they were
+// once refused with a 400 while the header was parsed).
+TEST(LiveServer, UploadOverOneMegabyteIsAccepted) {
+  ServerLimits limits = test::test_limits();
+  limits.max_upload_bytes = std::size_t{16} << 20;
+  LiveServer server(test::test_options(limits));
+  TriangleMesh fine = chihat::test::make_box({0, 0, 0}, {1, 1, 1});
+  for (int i = 0; i < 6; ++i) fine = chihat::test::subdivide4(fine);  // 49 152 triangles
+  auto ply = encode_mesh(fine, MeshFormat::kPly);
+  ASSERT_TRUE(ply.ok());
+  ASSERT_GT(ply->size(), std::size_t{1} << 20);
+  const auto auth = std::make_pair(http::field::authorization, std::string("Bearer ") + test::kTestToken);
+  const HttpResult created = http_request(server.port(), http::verb::put, "/v1/models/fine-box", *ply, {auth});
+  ASSERT_EQ(created.response.result(), http::status::created) << created.response.body();
+  EXPECT_NE(created.response.body().find("\"triangles\":49152"), std::string::npos) << created.response.body();
 }
 
 TEST(LiveServer, RateLimitedClientsGet429AndOverloaded) {
