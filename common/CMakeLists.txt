@@ -16,6 +16,7 @@ add_library(chihat_common
   src/spectrum_engine.cpp
   src/content_hash.cpp
   src/selection.cpp
+  src/selection_text.cpp
   src/coefficient_cache.cpp
   src/mesh_edit.cpp
   src/reconstruction.cpp

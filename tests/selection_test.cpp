@@ -367,5 +367,35 @@ TEST(Selection, AllTrianglesEqualTheWholeModel) {
   EXPECT_EQ(source->content_hash, content_hash(knight));
 }
 
+TEST(SelectionText, ParsesEveryKindAndRejectsGarbage) {
+  auto all = parse_selection_text("", 10);
+  ASSERT_TRUE(all.ok());
+  EXPECT_TRUE(all->is_all());
+  auto runs = parse_selection_text("indices:0..10,12,20..22", 10);
+  ASSERT_TRUE(runs.ok());
+  EXPECT_EQ(canonical_text(*runs), "indices:0..10,12..13,20..22");
+  auto box = parse_selection_text("box:0,0,0,1,1,0.5", 10);
+  ASSERT_TRUE(box.ok());
+  EXPECT_EQ(box->kind(), Selection::Kind::kBox);
+  auto sphere = parse_selection_text("sphere:0.5,0.5,0.5,0.25", 10);
+  ASSERT_TRUE(sphere.ok());
+  EXPECT_EQ(sphere->kind(), Selection::Kind::kSphere);
+  auto frustum = parse_selection_text("frustum:0,0,5,0,0,-1,0,1,0,60,1,0.1,10,front=1", 10);
+  ASSERT_TRUE(frustum.ok());
+  EXPECT_TRUE(frustum->frustum_selection().front_facing_only);
+  for (const char* bad : {"box:1,2", "sphere:0,0,0,nan", "indices:5..2", "indices:x", "cone:1", "box", "box:1,2,3,4,5,inf"}) {
+    EXPECT_FALSE(parse_selection_text(bad, 10).ok()) << bad;
+  }
+  // The canonical text of every kind parses back to the same selection.
+  for (const auto* s : {&*runs, &*box, &*sphere, &*frustum}) {
+    auto again = parse_selection_text(canonical_text(*s), 10);
+    ASSERT_TRUE(again.ok()) << canonical_text(*s);
+    EXPECT_EQ(selection_hash(*again), selection_hash(*s));
+  }
+  auto too_many = parse_selection_text("indices:1,2,3,4", 3);
+  ASSERT_FALSE(too_many.ok());
+  EXPECT_EQ(too_many.error().code, ErrorCode::kLimit);
+}
+
 }  // namespace
 }  // namespace chihat

@@ -36,13 +36,6 @@ std::vector<std::string_view> split(std::string_view text, char sep) {
   return parts;
 }
 
-bool parse_double(std::string_view s, double& out) {
-  if (s.empty()) return false;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && ptr == end && std::isfinite(out);
-}
-
 template <class Int>
 bool parse_int(std::string_view s, Int& out) {
   if (s.empty()) return false;
@@ -51,21 +44,6 @@ bool parse_int(std::string_view s, Int& out) {
   return ec == std::errc() && ptr == end;
 }
 
-Result<std::vector<double>> numbers(std::string_view kind, std::string_view body, std::size_t count) {
-  const auto parts = split(body, ',');
-  if (parts.size() != count) {
-    return invalid("selection " + std::string(kind) + ": expected " + std::to_string(count) + " numbers, got " +
-                   std::to_string(parts.size()));
-  }
-  std::vector<double> values(count);
-  for (std::size_t i = 0; i < count; ++i) {
-    if (!parse_double(parts[i], values[i])) {
-      return invalid("selection " + std::string(kind) + ": '" + std::string(parts[i].substr(0, 32)) +
-                     "' is not a finite number");
-    }
-  }
-  return values;
-}
 
 }  // namespace
 
@@ -167,72 +145,6 @@ Result<Selection> selection_from_proto(const v1::Selection& selection) {
     }
   }
   return invalid("selection: unknown kind");
-}
-
-Result<Selection> parse_selection_text(std::string_view text, std::size_t max_items) {
-  if (text.empty() || text == "all") return Selection::all();
-  const std::size_t colon = text.find(':');
-  if (colon == std::string_view::npos) {
-    return invalid("selection: expected all, indices:..., box:..., sphere:... or frustum:...");
-  }
-  const std::string_view kind = text.substr(0, colon);
-  const std::string_view body = text.substr(colon + 1);
-  if (kind == "indices") {
-    const auto runs = split(body, ',');
-    if (runs.size() > max_items) {
-      return make_error(ErrorCode::kLimit, "selection: " + std::to_string(runs.size()) + " index runs, at most " +
-                                               std::to_string(max_items) + " allowed");
-    }
-    std::vector<std::uint32_t> indices;
-    std::vector<IndexRange> ranges;
-    for (std::string_view run : runs) {
-      const std::size_t dots = run.find("..");
-      std::uint32_t a = 0, b = 0;
-      if (dots == std::string_view::npos) {
-        if (!parse_int(run, a)) return invalid("selection indices: '" + std::string(run.substr(0, 32)) + "' is not an index");
-        indices.push_back(a);
-      } else {
-        if (!parse_int(run.substr(0, dots), a) || !parse_int(run.substr(dots + 2), b) || a >= b) {
-          return invalid("selection indices: '" + std::string(run.substr(0, 32)) + "' is not a run a..b with a < b");
-        }
-        ranges.push_back({a, b});
-      }
-    }
-    return Selection::indices(std::move(indices), std::move(ranges));
-  }
-  if (kind == "box") {
-    auto v = numbers(kind, body, 6);
-    if (!v) return v.error();
-    return Selection::box({(*v)[0], (*v)[1], (*v)[2]}, {(*v)[3], (*v)[4], (*v)[5]});
-  }
-  if (kind == "sphere") {
-    auto v = numbers(kind, body, 4);
-    if (!v) return v.error();
-    return Selection::sphere({(*v)[0], (*v)[1], (*v)[2]}, (*v)[3]);
-  }
-  if (kind == "frustum") {
-    std::string_view nums = body;
-    bool front = false;
-    if (const std::size_t at = body.rfind(",front="); at != std::string_view::npos) {
-      const std::string_view flag = body.substr(at + 7);
-      if (flag != "0" && flag != "1") return invalid("selection frustum: front must be 0 or 1");
-      front = flag == "1";
-      nums = body.substr(0, at);
-    }
-    auto v = numbers(kind, nums, 13);
-    if (!v) return v.error();
-    FrustumSelection f;
-    f.eye = {(*v)[0], (*v)[1], (*v)[2]};
-    f.direction = {(*v)[3], (*v)[4], (*v)[5]};
-    f.up = {(*v)[6], (*v)[7], (*v)[8]};
-    f.fov_y_degrees = (*v)[9];
-    f.aspect = (*v)[10];
-    f.near = (*v)[11];
-    f.far = (*v)[12];
-    f.front_facing_only = front;
-    return Selection::frustum(f);
-  }
-  return invalid("selection: unknown kind '" + std::string(kind.substr(0, 32)) + "'");
 }
 
 Result<Wavenumber> parse_wavenumber(std::string_view text) {

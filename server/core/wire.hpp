@@ -28,13 +28,6 @@ v1::ErrorCode to_proto(ErrorCode code);
 // select nothing and are dropped; begin > end is kInvalidArgument.
 Result<Selection> selection_from_proto(const v1::Selection& selection);
 
-// The query-parameter form of a selection, the grammar of canonical_text (selection.hpp):
-//   all | indices:RUN[,RUN...] with RUN = a or a..b (half-open) |
-//   box:minx,miny,minz,maxx,maxy,maxz | sphere:cx,cy,cz,r |
-//   frustum:ex,ey,ez,dx,dy,dz,ux,uy,uz,fov,aspect,near,far[,front=0|1]
-// An empty text is "all". At most `max_items` runs.
-Result<Selection> parse_selection_text(std::string_view text, std::size_t max_items);
-
 // "l,m,n" with each |component| <= 1'000'000 (a bound far above any servable band).
 Result<Wavenumber> parse_wavenumber(std::string_view text);
 

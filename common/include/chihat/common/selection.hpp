@@ -19,6 +19,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <variant>
 #include <vector>
@@ -120,5 +121,15 @@ std::string canonical_text(const Selection& selection);
 // "all" for Selection::all(); otherwise the SHA-1 (40 hex digits) of canonical_text. Stable
 // across runs, hosts and releases with the same canonical form.
 std::string selection_hash(const Selection& selection);
+
+// Parses the text form canonical_text writes (also the server's `selection=` query parameter and
+// chihat-client's --selection):
+//   all | indices:RUN[,RUN...] with RUN = a or a..b (half-open) |
+//   box:minx,miny,minz,maxx,maxy,maxz | sphere:cx,cy,cz,r |
+//   frustum:ex,ey,ez,dx,dy,dz,ux,uy,uz,fov,aspect,near,far[,front=0|1]
+// An empty text is all. Numbers must be finite. More than `max_index_runs` runs is kLimit; any
+// other problem kInvalidArgument naming the part that is wrong. The result is not validate()d
+// (callers apply their own limits). O(length).
+Result<Selection> parse_selection_text(std::string_view text, std::size_t max_index_runs);
 
 }  // namespace chihat
