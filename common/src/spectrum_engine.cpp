@@ -753,9 +753,10 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     if (!plan(quad_share)) return;
 
     // ---- Width and low band: minimise modelled cost. The NUFFT error |ΔG| <= √3·ε_w·S becomes
-    // |ΔF| <= √3·ε_w·S·L/(2π|k|): modes with |k| < k_req = √3·ε_w·S·L/(π·tol·V) go to the low band.
+    // |ΔF| <= √3·ε_w·S·L/(2π|k|): modes with |k| < k_req = √3·ε_w·S·L/(2π·share·tol·V) go to
+    // the low band (share = kNufftShare; 2π·½ = π exactly, so this is the old π·tol·V bit for bit).
     auto low_radius = [&](int w) {
-      return std::sqrt(3.0) * nufft::predicted_error(w, sigma) * area * L / (kPi * tol * V);
+      return std::sqrt(3.0) * nufft::predicted_error(w, sigma) * area * L / (2 * kPi * kNufftShare * tol * V);
     };
     auto low_modes = [&](double radius) {
       return radius <= 1 ? 0.0 : 2.0 / 3.0 * kPi * radius * radius * radius;
