@@ -19,7 +19,7 @@ gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT
 # chihat_fault_tests: SIGKILL/restart cycles and a full disk against chihat-server child processes
 # (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs.
 add_executable(chihat_fault_tests fault_test.cpp)
-target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto GTest::gtest GTest::gtest_main
+target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main
                                                  chihat::warnings)
 target_include_directories(chihat_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_fault_tests PRIVATE

@@ -51,6 +51,7 @@
 #include "chihat/v1/chihat.pb.h"
 #include "core/catalog.hpp"
 #include "core/wire.hpp"
+#include "net_test_client.hpp"
 #include "test_support.hpp"
 
 extern char** environ;
@@ -70,75 +71,12 @@ using namespace std::chrono_literals;
 constexpr int kMaxBand = 14;
 const std::vector<std::string> kModels = {"icosphere2", "knight-1k", "torus-32x16"};
 
-// Runs the asynchronous operation `start` launches until it completes or `timeout` passes (the
-// socket is then closed, so a dead server fails the read instead of hanging the test).
-template <class Socket, class Start>
-beast::error_code run_for(net::io_context& ioc, Socket& socket, Start&& start, std::chrono::milliseconds timeout) {
-  std::optional<beast::error_code> result;
-  start([&result](beast::error_code ec, auto&&...) { result = ec; });
-  ioc.restart();
-  const auto deadline = Clock::now() + timeout;
-  while (!result && Clock::now() < deadline) {
-    if (ioc.run_one_until(deadline) == 0 && ioc.stopped()) break;
-  }
-  if (result) return *result;
-  beast::error_code ignored;
-  beast::get_lowest_layer(socket).close(ignored);
-  ioc.restart();
-  ioc.run_for(1s);
-  return net::error::timed_out;
-}
+using test::http_request;
+using test::WsClient;
 
-class WsClient {
- public:
-  explicit WsClient(std::uint16_t port) : ws_(ioc_) {
-    ws_.next_layer().connect({net::ip::make_address("127.0.0.1"), port}, error);
-    if (error) return;
-    ws_.set_option(websocket::stream_base::decorator(
-        [](websocket::request_type& r) { r.set(http::field::sec_websocket_protocol, "chihat.v1"); }));
-    ws_.read_message_max(64 << 20);
-    error = run_for(
-        ioc_, ws_,
-        [&](auto handler) { ws_.async_handshake("127.0.0.1:" + std::to_string(port), "/v1/stream", std::move(handler)); },
-        10s);
-  }
-  bool send(const v1::ClientMessage& m) {
-    out_ = m.SerializeAsString();
-    ws_.binary(true);
-    error = run_for(ioc_, ws_, [&](auto handler) { ws_.async_write(net::buffer(out_), std::move(handler)); }, 10s);
-    return !error;
-  }
-  std::optional<v1::ServerMessage> receive(std::chrono::milliseconds timeout = 30s) {
-    buffer_.clear();
-    error = run_for(ioc_, ws_, [&](auto handler) { ws_.async_read(buffer_, std::move(handler)); }, timeout);
-    if (error) return std::nullopt;
-    v1::ServerMessage m;
-    const auto data = buffer_.data();
-    if (!m.ParseFromArray(data.data(), static_cast<int>(data.size()))) return std::nullopt;
-    return m;
-  }
-  beast::error_code error;
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
-  beast::flat_buffer buffer_;
-  std::string out_;
-};
-
+// The body of GET target ("" when the request fails).
 std::string http_get(std::uint16_t port, const std::string& target) {
-  net::io_context ioc;
-  tcp::socket socket(ioc);
-  beast::error_code ec;
-  socket.connect({net::ip::make_address("127.0.0.1"), port}, ec);
-  if (ec) return {};
-  http::request<http::empty_body> request{http::verb::get, target, 11};
-  request.set(http::field::host, "127.0.0.1");
-  if (run_for(ioc, socket, [&](auto h) { http::async_write(socket, request, std::move(h)); }, 10s)) return {};
-  beast::flat_buffer buffer;
-  http::response<http::string_body> response;
-  if (run_for(ioc, socket, [&](auto h) { http::async_read(socket, buffer, response, std::move(h)); }, 10s)) return {};
-  return response.body();
+  return http_request(port, http::verb::get, target).response.body();
 }
 
 // The value of an unlabelled metric in Prometheus text; nullopt when absent.
@@ -289,7 +227,7 @@ fs::path make_models(const TempDir& dir) {
   fs::create_directories(models);
   for (const std::string& m : kModels) {
     for (const char* ext : {".ply", ".off"}) {
-      const fs::path src = test::data_dir() / "reference" / (m + ext);
+      const fs::path src = chihat::test::data_dir() / "reference" / (m + ext);
       if (fs::exists(src)) fs::copy_file(src, models / (m + ext));
     }
   }
@@ -322,24 +260,24 @@ StreamCheck stream_and_compare(std::uint16_t port, const Expected& expected, con
                                int stop_after = -1) {
   StreamCheck check;
   WsClient client(port);
-  if (client.error) {
-    check.problem = "connect: " + client.error.message();
+  if (!client.open()) {
+    check.problem = "connect: " + client.handshake_error.message();
     return check;
   }
   std::uint32_t id = 1;
   std::map<std::uint32_t, std::string> model_of;
   for (const std::string& m : models) {
     model_of[id] = m;
-    if (!client.send(stream_request(id++, m, 0, kMaxBand))) {
-      check.problem = "send: " + client.error.message();
+    if (client.send(stream_request(id++, m, 0, kMaxBand))) {
+      check.problem = "send: " + client.last_error.message();
       return check;
     }
   }
   while (check.ended < static_cast<int>(models.size())) {
     if (stop_after >= 0 && check.bands >= stop_after) return check;
-    auto message = client.receive();
+    auto message = client.receive(30s);
     if (!message) {
-      check.problem = "receive: " + client.error.message();
+      check.problem = "receive: " + client.last_error.message();
       return check;
     }
     if (message->has_error()) {

@@ -40,6 +40,7 @@
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"
+#include "net_test_client.hpp"
 #include "server_test_support.hpp"
 
 namespace chihat::server {
@@ -53,123 +54,11 @@ using tcp = net::ip::tcp;
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
-constexpr std::chrono::milliseconds kTimeout = 10s;
-
-// Runs the operation `start` launches until it completes or `timeout` passes (then the socket is
-// closed, so a row fails instead of hanging).
-template <class Socket, class Start>
-beast::error_code run_for(net::io_context& ioc, Socket& socket, Start&& start, std::chrono::milliseconds timeout = kTimeout) {
-  std::optional<beast::error_code> result;
-  start([&result](beast::error_code ec, auto&&...) { result = ec; });
-  ioc.restart();
-  const auto deadline = Clock::now() + timeout;
-  while (!result && Clock::now() < deadline) {
-    if (ioc.run_one_until(deadline) == 0 && ioc.stopped()) break;
-  }
-  if (result) return *result;
-  beast::error_code ignored;
-  beast::get_lowest_layer(socket).close(ignored);
-  ioc.restart();
-  ioc.run_for(1s);
-  return net::error::timed_out;
-}
-
-class Ws {
- public:
-  explicit Ws(std::uint16_t port, int receive_buffer = 0) : ws_(ioc_) {
-    auto& socket = ws_.next_layer();
-    socket.open(tcp::v4());
-    if (receive_buffer > 0) socket.set_option(net::socket_base::receive_buffer_size(receive_buffer));
-    socket.connect({net::ip::make_address("127.0.0.1"), port}, error);
-    if (error) return;
-    ws_.set_option(websocket::stream_base::decorator(
-        [](websocket::request_type& r) { r.set(http::field::sec_websocket_protocol, "chihat.v1"); }));
-    ws_.auto_fragment(false);
-    ws_.read_message_max(64 << 20);
-    error = run_for(ioc_, ws_, [&](auto handler) {
-      ws_.async_handshake("127.0.0.1:" + std::to_string(port), "/v1/stream", std::move(handler));
-    });
-  }
-  bool open() const { return !error; }
-
-  beast::error_code send_raw(const std::string& bytes, bool binary = true) {
-    ws_.binary(binary);
-    return run_for(ioc_, ws_, [&](auto handler) { ws_.async_write(net::buffer(bytes), std::move(handler)); });
-  }
-  beast::error_code send(const v1::ClientMessage& message) { return send_raw(message.SerializeAsString()); }
-  // Bytes straight onto the TCP stream after the handshake: hand-made frame headers.
-  beast::error_code send_wire(const std::string& bytes) {
-    return run_for(ioc_, ws_.next_layer(),
-                   [&](auto handler) { net::async_write(ws_.next_layer(), net::buffer(bytes), std::move(handler)); });
-  }
-
-  std::optional<v1::ServerMessage> receive(std::chrono::milliseconds timeout = kTimeout) {
-    buffer_.clear();
-    error = run_for(ioc_, ws_, [&](auto handler) { ws_.async_read(buffer_, std::move(handler)); }, timeout);
-    if (error) return std::nullopt;
-    v1::ServerMessage message;
-    const auto data = buffer_.data();
-    EXPECT_TRUE(message.ParseFromArray(data.data(), static_cast<int>(data.size())));
-    return message;
-  }
-  // The next Error (skipping other messages), or nullopt when the connection ends first.
-  std::optional<v1::Error> next_error() {
-    for (int i = 0; i < 200; ++i) {
-      auto m = receive();
-      if (!m) return std::nullopt;
-      if (m->has_error()) return m->error();
-    }
-    return std::nullopt;
-  }
-  // Reads until the connection ends: the close code the server sent, or 0 when it was reset /
-  // ended without a close frame (a peer still writing a refused frame may see that).
-  int read_until_closed(std::chrono::milliseconds timeout = kTimeout) {
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-      if (!receive(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()))) break;
-    }
-    return error == websocket::error::closed ? static_cast<int>(ws_.reason().code) : 0;
-  }
-
-  beast::error_code error;
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
-  beast::flat_buffer buffer_;
-};
-
-struct HttpResult {
-  http::response<http::string_body> response;
-  beast::error_code ec;
-  unsigned status() const { return response.result_int(); }
-  // The JSON error body's code and message.
-  std::string code() const { return json_field("code"); }
-  std::string message() const { return json_field("message"); }
-  std::string json_field(const char* name) const {
-    const auto body = nlohmann::json::parse(response.body(), nullptr, false);
-    return body.is_object() && body.contains(name) && body[name].is_string() ? body[name].get<std::string>() : "<none>";
-  }
-};
-
-HttpResult http_request(std::uint16_t port, http::verb method, const std::string& target, std::string body = {},
-                        std::vector<std::pair<http::field, std::string>> headers = {}) {
-  net::io_context ioc;
-  tcp::socket stream(ioc);
-  HttpResult out;
-  stream.connect({net::ip::make_address("127.0.0.1"), port}, out.ec);
-  if (out.ec) return out;
-  http::request<http::string_body> request{method, target, 11};
-  request.set(http::field::host, "127.0.0.1");
-  for (auto& [f, v] : headers) request.set(f, v);
-  request.body() = std::move(body);
-  request.prepare_payload();
-  out.ec = run_for(ioc, stream, [&](auto handler) { http::async_write(stream, request, std::move(handler)); });
-  if (out.ec) return out;
-  beast::flat_buffer buffer;
-  out.ec = run_for(ioc, stream, [&](auto handler) { http::async_read(stream, buffer, out.response, std::move(handler)); });
-  return out;
-}
+constexpr std::chrono::milliseconds kTimeout = test::kNetTimeout;
+using test::http_request;
+using test::HttpResult;
+using test::run_for;
+using Ws = test::WsClient;
 
 // A blocking TCP connection for hand-made HTTP (slow-loris, floods, oversize headers).
 class RawTcp {
@@ -279,12 +168,12 @@ class HostileServer {
     ASSERT_FALSE(health.ec) << health.ec.message();
     EXPECT_EQ(health.status(), 200u);
     Ws ws(port());
-    ASSERT_TRUE(ws.open()) << ws.error.message();
+    ASSERT_TRUE(ws.open()) << ws.handshake_error.message();
     ASSERT_FALSE(ws.send(stream_request(77, "unit-cube", 0, 3)));
     int next = 0;
     for (;;) {
       auto m = ws.receive();
-      ASSERT_TRUE(m.has_value()) << ws.error.message();
+      ASSERT_TRUE(m.has_value()) << ws.last_error.message();
       if (m->has_model_info()) continue;
       if (m->has_end_of_stream()) break;
       ASSERT_TRUE(m->has_band()) << (m->has_error() ? m->error().message() : "unexpected message");
@@ -701,7 +590,7 @@ TEST(HostileNetwork, ClientThatNeverReadsIsDroppedWithBoundedMemory) {
   HostileServer server(limits);
   const std::size_t resident_before = resident_bytes();
   {
-    Ws stuck(server.port(), 4096);
+    Ws stuck(server.port(), "chihat.v1", 4096);
     ASSERT_TRUE(stuck.open());
     for (std::uint32_t id = 1; id <= 32; ++id) ASSERT_FALSE(stuck.send(stream_request(id, "knight-1k", 0, 24)));
     server.after_row("client that never reads, while stuck");

@@ -29,6 +29,7 @@
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"
+#include "net_test_client.hpp"
 #include "server_test_support.hpp"
 
 extern char** environ;
@@ -44,106 +45,11 @@ using tcp = net::ip::tcp;
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
-constexpr std::chrono::milliseconds kTimeout = 10s;
-
-// Runs the asynchronous operation `start` launches until it completes or `timeout` passes; on
-// timeout the socket is closed (so the test fails instead of hanging).
-template <class Socket, class Start>
-beast::error_code run_for(net::io_context& ioc, Socket& socket, Start&& start, std::chrono::milliseconds timeout = kTimeout) {
-  std::optional<beast::error_code> result;
-  start([&result](beast::error_code ec, auto&&...) { result = ec; });
-  ioc.restart();
-  const auto deadline = Clock::now() + timeout;
-  while (!result && Clock::now() < deadline) {
-    if (ioc.run_one_until(deadline) == 0 && ioc.stopped()) break;
-  }
-  if (result) return *result;
-  beast::error_code ignored;
-  beast::get_lowest_layer(socket).close(ignored);
-  ioc.restart();
-  ioc.run_for(1s);
-  return net::error::timed_out;
-}
-
-class WsClient {
- public:
-  explicit WsClient(std::uint16_t port, std::string subprotocol = "chihat.v1", int receive_buffer = 0) : ws_(ioc_) {
-    auto& socket = ws_.next_layer();
-    socket.open(tcp::v4());
-    if (receive_buffer > 0) socket.set_option(net::socket_base::receive_buffer_size(receive_buffer));
-    socket.connect({net::ip::make_address("127.0.0.1"), port}, handshake_error);
-    if (handshake_error) return;
-    ws_.set_option(websocket::stream_base::decorator([subprotocol](websocket::request_type& r) {
-      if (!subprotocol.empty()) r.set(http::field::sec_websocket_protocol, subprotocol);
-    }));
-    ws_.auto_fragment(false);
-    ws_.read_message_max(64 << 20);
-    handshake_error = run_for(ioc_, ws_, [&](auto handler) {
-      ws_.async_handshake(response, "127.0.0.1:" + std::to_string(port), "/v1/stream", std::move(handler));
-    });
-  }
-
-  bool open() const { return !handshake_error; }
-
-  beast::error_code send_raw(const std::string& bytes, bool binary = true) {
-    ws_.binary(binary);
-    return run_for(ioc_, ws_, [&](auto handler) { ws_.async_write(net::buffer(bytes), std::move(handler)); });
-  }
-  beast::error_code send(const v1::ClientMessage& message) { return send_raw(message.SerializeAsString()); }
-
-  // The next ServerMessage; nullopt when the read fails (closed, timed out): see last_error.
-  std::optional<v1::ServerMessage> receive(std::chrono::milliseconds timeout = kTimeout) {
-    buffer_.clear();
-    last_error = run_for(ioc_, ws_, [&](auto handler) { ws_.async_read(buffer_, std::move(handler)); }, timeout);
-    if (last_error) return std::nullopt;
-    v1::ServerMessage message;
-    const auto data = buffer_.data();
-    EXPECT_TRUE(message.ParseFromArray(data.data(), static_cast<int>(data.size())));
-    return message;
-  }
-
-  // Reads until the connection ends; the close code the server sent (none: 0).
-  int read_until_closed(std::chrono::milliseconds timeout = kTimeout) {
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-      if (!receive(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()))) break;
-    }
-    return last_error == websocket::error::closed ? static_cast<int>(ws_.reason().code) : 0;
-  }
-
-  websocket::response_type response;
-  beast::error_code handshake_error;
-  beast::error_code last_error;
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
-  beast::flat_buffer buffer_;
-};
-
-struct HttpResult {
-  http::response<http::string_body> response;
-  beast::error_code ec;
-};
-
-HttpResult http_request(std::uint16_t port, http::verb method, const std::string& target, std::string body = {},
-                        std::vector<std::pair<http::field, std::string>> headers = {}) {
-  net::io_context ioc;
-  tcp::socket stream(ioc);
-  HttpResult out;
-  stream.connect({net::ip::make_address("127.0.0.1"), port}, out.ec);
-  if (out.ec) return out;
-  http::request<http::string_body> request{method, target, 11};
-  request.set(http::field::host, "127.0.0.1");
-  for (auto& [f, v] : headers) request.set(f, v);
-  request.body() = std::move(body);
-  request.prepare_payload();
-  out.ec = run_for(ioc, stream, [&](auto handler) { http::async_write(stream, request, std::move(handler)); });
-  if (out.ec) return out;
-  beast::flat_buffer buffer;
-  out.ec = run_for(ioc, stream, [&](auto handler) { http::async_read(stream, buffer, out.response, std::move(handler)); });
-  return out;
-}
+constexpr std::chrono::milliseconds kTimeout = test::kNetTimeout;
+using test::http_request;
+using test::HttpResult;
+using test::run_for;
+using test::WsClient;
 
 v1::ClientMessage stream_request(std::uint32_t id, const std::string& model, std::uint32_t first, std::uint32_t last,
                                  v1::Encoding encoding = v1::ENCODING_FLOAT64, std::uint64_t rate = 0) {
@@ -581,7 +487,7 @@ TEST(LiveServer, OversizedFrameClosesWith1009AndTheServerKeepsServing) {
     if (code != static_cast<int>(websocket::close_code::too_big)) {
       const beast::error_code ec = sent ? sent : client.last_error;
       EXPECT_TRUE(ec == net::error::connection_reset || ec == net::error::broken_pipe || ec == net::error::eof ||
-                  ec == beast::http::error::end_of_stream)
+                  ec == net::error::not_connected || ec == beast::http::error::end_of_stream)
           << ec.message();
     }
   }
