@@ -177,15 +177,16 @@ void HttpSession::send(Response response) {
   const bool close = !response.keep_alive() || over_capacity_;
   if (close) response.keep_alive(false);
   response_.emplace(std::move(response));
+  // Counted before the write, not after it: a client that has read this answer and then asks
+  // /metrics must find it counted (the write's completion can run after the client's next request).
+  context_.service.metrics().count_request(static_cast<int>(response_->result_int()));
   stream_.expires_after(context_.service.limits().send_stall_timeout);
   http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::on_write, shared_from_this(), close));
 }
 
 void HttpSession::on_write(bool close, beast::error_code ec, std::size_t bytes) {
   const int status = static_cast<int>(response_->result_int());
-  Metrics& metrics = context_.service.metrics();
-  metrics.count_request(status);
-  metrics.http_response_bytes.fetch_add(bytes);
+  context_.service.metrics().http_response_bytes.fetch_add(bytes);
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started_).count();
   spdlog::info("{} \"{} {}\" {} {} {:.1f}ms", peer_, method_.empty() ? "-" : method_, target_.empty() ? "-" : target_,
                status, bytes, ms);
