@@ -79,7 +79,7 @@ Result<Selection> parse_selection_text(std::string_view text, std::size_t max_it
   const std::string_view body = text.substr(colon + 1);
   if (kind == "indices") {
     const auto runs = split(body, ',');
-    if (runs.empty()) return invalid("selection indices: no index given");
+    // "indices:" (no runs) is the canonical text of an empty index selection: it must parse back.
     if (runs.size() > max_items) {
       return make_error(ErrorCode::kLimit, "selection indices: " + std::to_string(runs.size()) +
                                                " runs, at most " + std::to_string(max_items) + " allowed");

@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <string_view>
 
@@ -50,7 +51,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } else {
     auto redecoded = decode_band(*again, encoding, count, band);
     fuzz::require(redecoded.ok(), "re-encoded quantized16 payload does not decode");
-    const double bound = quantized16_error_bound(quantized16_scale(*values)) * (1 + 1e-12) + 1e-300;
+    // The documented bound is exact arithmetic; the decoded values themselves carry a rounding of
+    // a few ulps of the scale, which at a half-way quantization (x/s·32767 = n + ½) is visible
+    // against a bound of s/65534 (fuzz_band_decode: 1.3e-12 relative over it).
+    const double scale = quantized16_scale(*values);
+    const double bound = quantized16_error_bound(scale) + 8 * std::numeric_limits<double>::epsilon() * scale + 1e-300;
     for (std::size_t i = 0; i < count; ++i) {
       fuzz::require(std::abs((*redecoded)[i].real() - (*values)[i].real()) <= bound &&
                         std::abs((*redecoded)[i].imag() - (*values)[i].imag()) <= bound,

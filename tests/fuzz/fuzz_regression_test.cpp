@@ -47,5 +47,38 @@ TEST(FuzzRegression, IndexUint32MaxIsRefusedByValidate) {
   EXPECT_TRUE(validate(Selection::indices({0, UINT32_MAX - 1})).ok());
 }
 
+// fuzz_client_message (CI run): an index selection with no triangles has the canonical text
+// "indices:", which the shared parser refused ("no index given") after the client's stricter copy
+// became the one parser: the round trip canonical_text -> parse_selection_text must hold.
+TEST(FuzzRegression, EmptyIndexSelectionRoundTrips) {
+  const Selection empty = Selection::indices({}, {});
+  ASSERT_EQ(canonical_text(empty), "indices:");
+  auto again = parse_selection_text(canonical_text(empty), 10);
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_EQ(selection_hash(*again), selection_hash(empty));
+}
+
+// fuzz_band_decode (CI run): a half-way quantized16 value (q/s·32767 = -16383.5 after
+// re-encoding at scale 2s/32767, s = 2.48e-265) re-encodes with an error of exactly the
+// documented bound s'/65534 in exact arithmetic; in doubles it is over by rounding of the
+// decoded value (1.3e-12 relative), which the harness now allows. The codec itself is unchanged.
+TEST(FuzzRegression, HalfWayQuantized16ValueIsWithinTheBoundPlusRounding) {
+  std::string payload(kQuantized16HeaderBytes + 4, '\0');
+  const unsigned char scale_bytes[8] = {0xfc, 0xa9, 0xf1, 0xff, 0xff, 0xff, 0xff, 0x08};
+  std::memcpy(payload.data(), scale_bytes, sizeof scale_bytes);
+  const std::int16_t q[2] = {-1, 2};
+  std::memcpy(payload.data() + kQuantized16HeaderBytes, q, sizeof q);
+  auto values = decode_band(payload, BandEncoding::kQuantized16, 1, 0);
+  ASSERT_TRUE(values.ok()) << values.error().message;
+  auto again = encode_band(*values, BandEncoding::kQuantized16);
+  ASSERT_TRUE(again.ok());
+  auto redecoded = decode_band(*again, BandEncoding::kQuantized16, 1, 0);
+  ASSERT_TRUE(redecoded.ok());
+  const double scale = quantized16_scale(*values);
+  const double error = std::abs((*redecoded)[0].real() - (*values)[0].real());
+  EXPECT_GT(error, quantized16_error_bound(scale) * 0.999);  // the half-way case: at the bound
+  EXPECT_LE(error, quantized16_error_bound(scale) + 8 * std::numeric_limits<double>::epsilon() * scale);
+}
+
 }  // namespace
 }  // namespace chihat
