@@ -7,50 +7,18 @@
 #include <vector>
 
 #include "chihat/common/selection.hpp"
+#include "chihat/common/text_parse.hpp"
 
 namespace chihat {
 
 namespace {
 
+using text::parse_finite_double;
+using text::parse_integer;
+using text::split;
+std::string quote(std::string_view t) { return text::quoted_excerpt(t); }
+
 Error invalid(std::string message) { return make_error(ErrorCode::kInvalidArgument, std::move(message)); }
-
-// Quoted excerpt for messages: hostile or mistyped input must not flood a one-line error.
-std::string quote(std::string_view text) {
-  constexpr std::size_t kMax = 80;
-  std::string out = "'";
-  out += text.substr(0, kMax);
-  if (text.size() > kMax) out += "...";
-  out += "'";
-  return out;
-}
-
-std::vector<std::string_view> split(std::string_view text, char sep) {
-  std::vector<std::string_view> parts;
-  if (text.empty()) return parts;
-  std::size_t start = 0;
-  for (;;) {
-    const std::size_t at = text.find(sep, start);
-    parts.push_back(text.substr(start, at == std::string_view::npos ? std::string_view::npos : at - start));
-    if (at == std::string_view::npos) break;
-    start = at + 1;
-  }
-  return parts;
-}
-
-bool parse_double(std::string_view s, double& out) {
-  if (s.empty()) return false;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && ptr == end && std::isfinite(out);
-}
-
-template <class Int>
-bool parse_int(std::string_view s, Int& out) {
-  if (s.empty()) return false;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && ptr == end;
-}
 
 Result<std::vector<double>> numbers(std::string_view kind, std::string_view body, std::size_t count) {
   const auto parts = split(body, ',');
@@ -60,7 +28,7 @@ Result<std::vector<double>> numbers(std::string_view kind, std::string_view body
   }
   std::vector<double> values(count);
   for (std::size_t i = 0; i < count; ++i) {
-    if (!parse_double(parts[i], values[i])) {
+    if (!parse_finite_double(parts[i], values[i])) {
       return invalid("selection " + std::string(kind) + ": " + quote(parts[i]) + " is not a finite number");
     }
   }
@@ -90,9 +58,9 @@ Result<Selection> parse_selection_text(std::string_view text, std::size_t max_it
       const std::size_t dots = run.find("..");
       std::uint32_t a = 0, b = 0;
       if (dots == std::string_view::npos) {
-        if (!parse_int(run, a)) return invalid("selection indices: " + quote(run) + " is not a triangle index");
+        if (!parse_integer(run, a)) return invalid("selection indices: " + quote(run) + " is not a triangle index");
         indices.push_back(a);
-      } else if (!parse_int(run.substr(0, dots), a) || !parse_int(run.substr(dots + 2), b) || a >= b) {
+      } else if (!parse_integer(run.substr(0, dots), a) || !parse_integer(run.substr(dots + 2), b) || a >= b) {
         return invalid("selection indices: " + quote(run) + " is not a run a..b with a < b");
       } else {
         ranges.push_back({a, b});

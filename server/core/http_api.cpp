@@ -16,6 +16,7 @@
 #include "chihat/common/mesh_edit.hpp"
 #include "chihat/common/mesh_io.hpp"
 #include "chihat/common/reconstruction.hpp"
+#include "chihat/common/text_parse.hpp"
 #include "chihat/common/transfer.hpp"
 #include "core/band_formats.hpp"
 #include "core/wire.hpp"
@@ -164,11 +165,7 @@ std::optional<std::string> unknown_parameter(const Target& target, std::initiali
   return std::nullopt;
 }
 
-bool parse_int(std::string_view s, int& out) {
-  if (s.empty()) return false;
-  auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), out);
-  return ec == std::errc() && ptr == s.data() + s.size();
-}
+bool parse_int(std::string_view s, int& out) { return text::parse_integer(s, out); }
 
 // The response format: format= wins over Accept; no preference means JSON. nullopt: nothing
 // acceptable among `allowed`.
@@ -970,8 +967,7 @@ std::optional<Response> check_admission(Service& service, const Request& request
   const std::string_view length = field(request, http::field::content_length);
   std::uint64_t announced = 0;
   if (!length.empty()) {
-    auto [ptr, ec] = std::from_chars(length.data(), length.data() + length.size(), announced);
-    if (ec == std::errc() && ptr == length.data() + length.size() && announced > body_limit(service, request)) {
+    if (text::parse_integer(length, announced) && announced > body_limit(service, request)) {
       return error_response(service, request, http::status::payload_too_large, error_code::kPayloadTooLarge,
                             "body of " + std::to_string(announced) + " bytes exceeds the limit of " +
                                 std::to_string(body_limit(service, request)));

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "chihat/common/content_hash.hpp"
+#include "chihat/common/text_parse.hpp"
 
 namespace chihat::server {
 
@@ -21,29 +22,6 @@ Result<Vec3> vec3_from_proto(const v1::Vec3& v, const char* field) {
   }
   return Vec3{v.x(), v.y(), v.z()};
 }
-
-// Splits on `sep`; an empty text gives no parts.
-std::vector<std::string_view> split(std::string_view text, char sep) {
-  std::vector<std::string_view> parts;
-  if (text.empty()) return parts;
-  std::size_t start = 0;
-  for (;;) {
-    const std::size_t at = text.find(sep, start);
-    parts.push_back(text.substr(start, at == std::string_view::npos ? std::string_view::npos : at - start));
-    if (at == std::string_view::npos) break;
-    start = at + 1;
-  }
-  return parts;
-}
-
-template <class Int>
-bool parse_int(std::string_view s, Int& out) {
-  if (s.empty()) return false;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && ptr == end;
-}
-
 
 }  // namespace
 
@@ -149,11 +127,11 @@ Result<Selection> selection_from_proto(const v1::Selection& selection) {
 
 Result<Wavenumber> parse_wavenumber(std::string_view text) {
   constexpr int kMaxComponent = 1'000'000;
-  const auto parts = split(text, ',');
+  const auto parts = chihat::text::split(text, ',');
   if (parts.size() != 3) return invalid("k: expected three integers l,m,n");
   Wavenumber k{};
   for (int i = 0; i < 3; ++i) {
-    if (!parse_int(parts[static_cast<std::size_t>(i)], k[static_cast<std::size_t>(i)]) ||
+    if (!chihat::text::parse_integer(parts[static_cast<std::size_t>(i)], k[static_cast<std::size_t>(i)]) ||
         std::abs(k[static_cast<std::size_t>(i)]) > kMaxComponent) {
       return invalid("k: '" + std::string(parts[static_cast<std::size_t>(i)].substr(0, 32)) +
                      "' is not an integer within +-" + std::to_string(kMaxComponent));

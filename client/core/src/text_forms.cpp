@@ -9,30 +9,16 @@
 
 #include "chihat/client/stream_client.hpp"
 #include "chihat/common/bands.hpp"
+#include "chihat/common/text_parse.hpp"
 
 namespace chihat::client {
 
 namespace {
 
+using text::parse_integer;
+std::string quote(std::string_view t) { return text::quoted_excerpt(t); }
+
 Error invalid(std::string message) { return make_error(ErrorCode::kInvalidArgument, std::move(message)); }
-
-// Quoted excerpt for messages: hostile or mistyped input must not flood a one-line error.
-std::string quote(std::string_view text) {
-  constexpr std::size_t kMax = 80;
-  std::string out = "'";
-  out += text.substr(0, kMax);
-  if (text.size() > kMax) out += "...";
-  out += "'";
-  return out;
-}
-
-template <class Int>
-bool parse_int(std::string_view s, Int& out) {
-  if (s.empty()) return false;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && ptr == end;
-}
 
 }  // namespace
 
@@ -87,7 +73,7 @@ Result<ServerUrl> parse_server_url(std::string_view url) {
   }
   if (!port_text.empty()) {
     unsigned value = 0;
-    if (!parse_int(port_text, value) || value < 1 || value > 65535) {
+    if (!parse_integer(port_text, value) || value < 1 || value > 65535) {
       return fail("port " + quote(port_text) + " is not a number in 1..65535");
     }
     out.port = static_cast<std::uint16_t>(value);
@@ -107,7 +93,7 @@ Result<Selection> parse_selection_text(std::string_view text, std::size_t max_it
 Result<BandRange> parse_band_range(std::string_view text) {
   const auto fail = [&](const std::string& why) { return invalid("bands " + quote(text) + ": " + why); };
   const auto band = [&](std::string_view s, int& out) {
-    return parse_int(s, out) && out >= 0 && out <= kMaxSupportedBand;
+    return parse_integer(s, out) && out >= 0 && out <= kMaxSupportedBand;
   };
   BandRange range;
   const std::size_t colon = text.find(':');
