@@ -357,6 +357,9 @@ int main(int argc, char** argv) {
                       static_cast<double>(best_stats.points) / 1e6, fmt_time(first).c_str(), fmt_time(best).c_str(),
                       fmt_time(best_stats.seconds_spread).c_str(), fmt_time(best_stats.seconds_fft).c_str(),
                       fmt_time(best_stats.seconds_low).c_str(), err);
+          std::fprintf(stderr, "  %s K=%d best call: setup %.3f s, plan %.3f s, spread %.3f s, fft %.3f s, low %.3f s, assemble %.3f s\n",
+                       job.name.c_str(), K, best_stats.seconds_setup, best_stats.seconds_plan, best_stats.seconds_spread,
+                       best_stats.seconds_fft, best_stats.seconds_low, best_stats.seconds_assemble);
         }
       }
     }

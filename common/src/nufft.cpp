@@ -162,15 +162,27 @@ struct PlanKey {
   std::size_t row;
   int threads;
   unsigned flags;
+  int max_mode;  // −1: one 3D r2c plan; else the pruned passes
   auto operator<=>(const PlanKey&) const = default;
 };
+
+// Either one 3D r2c (full) or the pruned passes: x (r2c of every row), y (c2c of the columns
+// k_x <= m), z (c2c of the columns k_x <= m, k_y <= m and k_y >= n − m, two plans).
+struct GridPlan {
+  fftw_plan full = nullptr;
+  fftw_plan x = nullptr, y = nullptr, z_low = nullptr, z_high = nullptr;
+  std::size_t z_high_offset = 0;  // complex values from the grid start to the z_high plan's data
+};
+
+// The pruned passes are worth it only when they skip a good part of the columns.
+int effective_max_mode(int max_mode, int n) { return max_mode >= 0 && 2 * max_mode + 1 <= (3 * n) / 4 ? max_mode : -1; }
 
 // Planning itself is serialised by FftwPlannerLock (fftw_planner.hpp, shared with
 // reconstruction.cpp); this mutex only guards the map, so looking up a ready plan never waits
 // for another thread's FFTW_MEASURE run.
 struct PlanCache {
   std::mutex mutex;
-  std::map<PlanKey, fftw_plan> plans;
+  std::map<PlanKey, GridPlan> plans;
   std::string wisdom_loaded;  // guarded by the planner lock
 };
 
@@ -242,7 +254,7 @@ void FineGrid::fold_x_overrun() {
 Result<bool> FineGrid::prepare(const FftOptions& options) {
   PlanCache& cache = plan_cache();
   const int threads = resolve_threads(options.threads);
-  const PlanKey key{n_, row_, threads, flags_of(options.effort)};
+  const PlanKey key{n_, row_, threads, flags_of(options.effort), effective_max_mode(options.max_mode, n_)};
   // FFT threads run as oneTBB tasks in the caller's arena (set up by the planner lock), so
   // `threads` limits and arenas apply to the FFT as to everything else.
   const detail::FftwPlannerLock planner(threads);
@@ -256,14 +268,37 @@ Result<bool> FineGrid::prepare(const FftOptions& options) {
     (void)fftw_import_wisdom_from_filename(options.wisdom_file.c_str());
     cache.wisdom_loaded = options.wisdom_file;
   }
-  const int dims[3] = {n_, n_, n_};
-  const int inembed[3] = {n_, n_, static_cast<int>(row_)};
-  const int onembed[3] = {n_, n_, static_cast<int>(row_ / 2)};
   double* in = data_.get();
-  fftw_plan plan = fftw_plan_many_dft_r2c(3, dims, 3, in, inembed, 1, static_cast<int>(component_stride()),
-                                          reinterpret_cast<fftw_complex*>(in), onembed, 1,
-                                          static_cast<int>(component_stride() / 2), key.flags);
-  if (!plan) return make_error(ErrorCode::kInternal, "nufft: FFTW could not plan a " + std::to_string(n_) + "^3 r2c");
+  auto* cin = reinterpret_cast<fftw_complex*>(in);
+  GridPlan plan;
+  const int cs = static_cast<int>(component_stride()), ps = static_cast<int>(plane_stride()), rs = static_cast<int>(row_);
+  if (key.max_mode < 0) {
+    const int dims[3] = {n_, n_, n_};
+    const int inembed[3] = {n_, n_, rs};
+    const int onembed[3] = {n_, n_, rs / 2};
+    plan.full = fftw_plan_many_dft_r2c(3, dims, 3, in, inembed, 1, cs, cin, onembed, 1, cs / 2, key.flags);
+    if (!plan.full) return make_error(ErrorCode::kInternal, "nufft: FFTW could not plan a " + std::to_string(n_) + "^3 r2c");
+  } else {
+    // Strides of the real input in doubles, of the complex data in complex values.
+    const int m = key.max_mode + 1;
+    const fftw_iodim x_dim{n_, 1, 1};
+    const fftw_iodim x_many[3] = {{3, cs, cs / 2}, {n_, ps, ps / 2}, {n_, rs, rs / 2}};
+    plan.x = fftw_plan_guru_dft_r2c(1, &x_dim, 3, x_many, in, cin, key.flags);
+    const fftw_iodim y_dim{n_, rs / 2, rs / 2};
+    const fftw_iodim y_many[3] = {{3, cs / 2, cs / 2}, {n_, ps / 2, ps / 2}, {m, 1, 1}};
+    plan.y = fftw_plan_guru_dft(1, &y_dim, 3, y_many, cin, cin, FFTW_FORWARD, key.flags);
+    const fftw_iodim z_dim{n_, ps / 2, ps / 2};
+    const fftw_iodim z_many[3] = {{3, cs / 2, cs / 2}, {m, rs / 2, rs / 2}, {m, 1, 1}};
+    const fftw_iodim z_many_high[3] = {{3, cs / 2, cs / 2}, {m - 1, rs / 2, rs / 2}, {m, 1, 1}};
+    plan.z_low = fftw_plan_guru_dft(1, &z_dim, 3, z_many, cin, cin, FFTW_FORWARD, key.flags);
+    plan.z_high_offset = static_cast<std::size_t>(n_ - (m - 1)) * static_cast<std::size_t>(rs / 2);
+    plan.z_high = m > 1 ? fftw_plan_guru_dft(1, &z_dim, 3, z_many_high, cin + plan.z_high_offset,
+                                             cin + plan.z_high_offset, FFTW_FORWARD, key.flags)
+                        : nullptr;
+    if (!plan.x || !plan.y || !plan.z_low || (m > 1 && !plan.z_high)) {
+      return make_error(ErrorCode::kInternal, "nufft: FFTW could not plan the pruned passes of a " + std::to_string(n_) + "^3 r2c");
+    }
+  }
   {
     std::lock_guard<std::mutex> lock(cache.mutex);
     cache.plans.emplace(key, plan);
@@ -274,14 +309,16 @@ Result<bool> FineGrid::prepare(const FftOptions& options) {
 
 Result<bool> FineGrid::forward(const FftOptions& options) {
   PlanCache& cache = plan_cache();
-  const PlanKey key{n_, row_, resolve_threads(options.threads), flags_of(options.effort)};
-  fftw_plan plan = nullptr;
+  const PlanKey key{n_, row_, resolve_threads(options.threads), flags_of(options.effort),
+                    effective_max_mode(options.max_mode, n_)};
+  GridPlan plan;
+  bool found = false;
   {
     std::lock_guard<std::mutex> lock(cache.mutex);
     auto it = cache.plans.find(key);
-    if (it != cache.plans.end()) plan = it->second;
+    if (it != cache.plans.end()) plan = it->second, found = true;
   }
-  if (!plan) {
+  if (!found) {
     if (options.effort != FftEffort::kEstimate) {
       return make_error(ErrorCode::kInternal, "nufft: forward() before prepare() for this grid");
     }
@@ -290,8 +327,17 @@ Result<bool> FineGrid::forward(const FftOptions& options) {
     return forward(options);
   }
   double* in = data_.get();
-  // New-array execution is thread-safe in FFTW; our buffers share the plan's 64-byte alignment.
-  fftw_execute_dft_r2c(plan, in, reinterpret_cast<fftw_complex*>(in));
+  // New-array execution is thread-safe in FFTW; our buffers share the plan's 64-byte alignment
+  // (and the z_high offset is the same in every grid of this shape).
+  auto* cin = reinterpret_cast<fftw_complex*>(in);
+  if (plan.full) {
+    fftw_execute_dft_r2c(plan.full, in, cin);
+  } else {
+    fftw_execute_dft_r2c(plan.x, in, cin);
+    fftw_execute_dft(plan.y, cin, cin);
+    fftw_execute_dft(plan.z_low, cin, cin);
+    if (plan.z_high) fftw_execute_dft(plan.z_high, cin + plan.z_high_offset, cin + plan.z_high_offset);
+  }
   return true;
 }
 
@@ -332,7 +378,9 @@ Result<std::vector<std::array<std::complex<double>, 3>>> type1_real3(std::span<c
   const EsKernel kernel(w, es_beta(w, sigma));
   auto grid = FineGrid::create(n);
   if (!grid) return grid.error();
-  if (auto p = grid->prepare(options.fft); !p) return p.error();
+  FftOptions fft = options.fft;
+  fft.max_mode = K;
+  if (auto p = grid->prepare(fft); !p) return p.error();
   grid->zero();
   PointWeights pw;
   const double scale = n / (2 * std::numbers::pi);
@@ -342,7 +390,7 @@ Result<std::vector<std::array<std::complex<double>, 3>>> type1_real3(std::span<c
     spread_point(*grid, pw, s[j].data(), w);
   }
   grid->fold_x_overrun();
-  if (auto f = grid->forward(options.fft); !f) return f.error();
+  if (auto f = grid->forward(fft); !f) return f.error();
   const std::vector<double> p = kernel.fourier_factors(n, K);
   std::vector<std::array<std::complex<double>, 3>> out(static_cast<std::size_t>(modes) * modes * modes);
   for (int kx = -K; kx <= K; ++kx)

@@ -202,90 +202,223 @@ CHIHAT_ALWAYS_INLINE void point_weights(const nufft::EsKernel& kernel, const dou
     for (int q = 0; q < NV; ++q) __builtin_memcpy(&w[d][q * L], &acc[d][q], sizeof(vec));
 }
 
-// Points are spread in batches: consecutive pieces (mesh order inside a bin, so neighbours)
-// whose union spans at most kBatchSpan cells per axis and kBatchPoints points. A batch is spread
-// into its own small box (components interleaved, [z][y][x][3]), plane by plane: all the
-// batch's rows of one box plane are updated before the next plane, so the plane (~14 KB) stays
-// in L1. Spreading point by point into three n³ grids, each point's 3·w² rows (~75 KB at w = 14)
-// went through L2 and cost 3–4x more (measured). The box is then added to the grid once.
-constexpr double kBatchSpan = 6.0;
-constexpr int kBatchPoints = 256;
+// Points are spread in batches: consecutive pieces (inside a bin sorted by 3-cell cube, so
+// neighbours) whose union spans at most kBatchSpan cells per axis and kBatchPoints points. A
+// batch is spread into its own small box (components interleaved, [z][y][x][3]) that is then
+// added to the grid once. Inside the box the points are grouped by their first (x, y) cell: the
+// points of a group have the same support in x and y, so for each plane z their sum is a small
+// dense matrix product over the group's points p whose z support covers the plane,
+//   box[z][y0 + j][3·x0 + i] += Σ_p A[p][i] · B_z[p][j],
+//   A[p][3m + c] = s_{p,c}·φ_x(p)[m],  B_z[p][j] = φ_y(p)[j]·φ_z(p)[z − z0(p)],
+// computed in register tiles (GEMM style): each tile of the box stays in registers while all the
+// group's points are added. Measured on armadillo-86k at K = 64 (docs/spectrum-engine.md §4):
+// one load-FMA-store per vector and point row, the earlier scheme, ran at ~2.3 cycles per
+// vector (3.9 s of spreading); aligned rows 2.55 s; tiles over the whole box (with the zeros
+// around each point's support) 1.85 s; tiles per group 1.37 s.
+constexpr double kBatchSpan = 3.0;
+constexpr int kBatchPoints = 512;
 
 struct Batch {
   std::vector<double> u, s;  // 3 per point: position (cells, unwrapped), strength
   double lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
   int count = 0;
   // Scratch of the flush.
-  std::vector<double> wx3, wy, wz;
-  std::vector<int> lx, ly, lz;
+  std::vector<double> a, wy, wz, bz, box;
+  std::vector<int> lz, order, key;
+  std::vector<long long> start;
   long long origin[3] = {0, 0, 0};
   int extent[3] = {0, 0, 0};
-  std::vector<double> box;
 };
+
+// One register tile of the plane product: MV vectors of a row × NC rows, over `points` points.
+template <int VB, int MV, int NC>
+CHIHAT_ALWAYS_INLINE void plane_tile(double* plane, std::size_t row_stride, const double* a, std::size_t a_stride,
+                                     const double* bz, std::size_t b_stride, std::size_t points) {
+  using vec = typename VecOf<VB>::type;
+  constexpr int L = VB / 8;
+  vec acc[NC][MV];
+  for (int c = 0; c < NC; ++c)
+    for (int m = 0; m < MV; ++m) __builtin_memcpy(&acc[c][m], plane + c * row_stride + m * L, sizeof(vec));
+  for (std::size_t p = 0; p < points; ++p) {
+    vec av[MV];
+    for (int m = 0; m < MV; ++m) __builtin_memcpy(&av[m], a + p * a_stride + m * L, sizeof(vec));
+    const double* bp = bz + p * b_stride;
+    for (int c = 0; c < NC; ++c) {
+      const double f = bp[c];
+      for (int m = 0; m < MV; ++m) acc[c][m] += f * av[m];
+    }
+  }
+  for (int c = 0; c < NC; ++c)
+    for (int m = 0; m < MV; ++m) __builtin_memcpy(plane + c * row_stride + m * L, &acc[c][m], sizeof(vec));
+}
+
+template <int VB, int MV>
+CHIHAT_ALWAYS_INLINE void plane_columns(double* plane, std::size_t row_stride, int rows, const double* a,
+                                        std::size_t a_stride, const double* bz, std::size_t b_stride,
+                                        std::size_t points) {
+  constexpr int NC = 6;
+  int y = 0;
+  for (; y + NC <= rows; y += NC)
+    plane_tile<VB, MV, NC>(plane + y * row_stride, row_stride, a, a_stride, bz + y, b_stride, points);
+  double* p = plane + y * row_stride;
+  switch (rows - y) {
+    case 5: plane_tile<VB, MV, 5>(p, row_stride, a, a_stride, bz + y, b_stride, points); break;
+    case 4: plane_tile<VB, MV, 4>(p, row_stride, a, a_stride, bz + y, b_stride, points); break;
+    case 3: plane_tile<VB, MV, 3>(p, row_stride, a, a_stride, bz + y, b_stride, points); break;
+    case 2: plane_tile<VB, MV, 2>(p, row_stride, a, a_stride, bz + y, b_stride, points); break;
+    case 1: plane_tile<VB, MV, 1>(p, row_stride, a, a_stride, bz + y, b_stride, points); break;
+    default: break;
+  }
+}
+
+// plane[y][0 .. vectors·L) += Σ_p a[p][·]·bz[p][y] for y < rows. Tiles of up to 4 vectors × 6
+// rows with 32 vector registers (AVX-512), 2 × 6 with 16.
+template <int VB>
+CHIHAT_ALWAYS_INLINE void plane_product(double* plane, std::size_t row_stride, int vectors, int rows,
+                                        const double* a, std::size_t a_stride, const double* bz, std::size_t b_stride,
+                                        std::size_t points) {
+  constexpr int L = VB / 8;
+  constexpr int MV = VB == 64 ? 4 : 2;
+  int v = 0;
+  for (; v + MV <= vectors; v += MV)
+    plane_columns<VB, MV>(plane + v * L, row_stride, rows, a + v * L, a_stride, bz, b_stride, points);
+  if constexpr (MV == 4) {
+    if (v + 2 <= vectors) {
+      plane_columns<VB, 2>(plane + v * L, row_stride, rows, a + v * L, a_stride, bz, b_stride, points);
+      v += 2;
+    }
+  }
+  for (; v < vectors; ++v)
+    plane_columns<VB, 1>(plane + v * L, row_stride, rows, a + v * L, a_stride, bz, b_stride, points);
+}
+
+void plane_product_generic(double* plane, std::size_t row_stride, int vectors, int rows, const double* a,
+                           std::size_t a_stride, const double* bz, std::size_t b_stride, std::size_t points) {
+  plane_product<16>(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+}
+#if defined(__GNUC__) && defined(__x86_64__)
+[[gnu::target("avx2,fma")]] void plane_product_avx2(double* plane, std::size_t row_stride, int vectors, int rows,
+                                                     const double* a, std::size_t a_stride, const double* bz,
+                                                     std::size_t b_stride, std::size_t points) {
+  plane_product<32>(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+}
+[[gnu::target("avx512f,avx512dq,avx512vl,avx2,fma")]] void plane_product_avx512(
+    double* plane, std::size_t row_stride, int vectors, int rows, const double* a, std::size_t a_stride,
+    const double* bz, std::size_t b_stride, std::size_t points) {
+  plane_product<64>(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+}
+#endif
+
+template <int VB>
+void plane_product_for(double* plane, std::size_t row_stride, int vectors, int rows, const double* a,
+                       std::size_t a_stride, const double* bz, std::size_t b_stride, std::size_t points) {
+#if defined(__GNUC__) && defined(__x86_64__)
+  if constexpr (VB == 64) {
+    plane_product_avx512(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+    return;
+  } else if constexpr (VB == 32) {
+    plane_product_avx2(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+    return;
+  }
+#endif
+  plane_product_generic(plane, row_stride, vectors, rows, a, a_stride, bz, b_stride, points);
+}
+
+// A pointer rounded up to the next multiple of `align` bytes inside a buffer with room for it.
+inline double* aligned_in(std::vector<double>& buffer, std::size_t doubles, std::size_t align) {
+  buffer.resize(doubles + align / sizeof(double));
+  double* p = buffer.data();
+  while (reinterpret_cast<std::uintptr_t>(p) % align != 0) ++p;
+  return p;
+}
 
 template <int W, int VB>
 CHIHAT_ALWAYS_INLINE void flush_batch(const SpreadJob& job, double* grid, Batch& b) {
   if (b.count == 0) return;
-  using vec = typename VecOf<VB>::type;
-  static_assert(sizeof(vec) == VB);
   constexpr int L = VB / 8;
-  constexpr int V = (W + L - 1) / L * L;
-  constexpr int NR = 3 * V / L;  // vectors per interleaved row
-  static_assert(V <= nufft::kPad);
-  std::size_t cells = 3;
+  constexpr int NV = (3 * W + L - 1) / L;  // vectors per point row (3W doubles, zero-padded)
+  constexpr std::size_t AS = static_cast<std::size_t>(NV) * L;
+  constexpr int WS = (W + L - 1) / L * L;  // y and z weights per point, whole vectors (zeros past W)
+  using vec = typename VecOf<VB>::type;
+  int span[3];
   for (int d = 0; d < 3; ++d) {
     b.origin[d] = static_cast<long long>(std::ceil(b.lo[d] - 0.5 * W));
     const long long last = static_cast<long long>(std::ceil(b.hi[d] - 0.5 * W));
-    b.extent[d] = static_cast<int>(last - b.origin[d]) + (d == 0 ? V : W);
-    cells *= static_cast<std::size_t>(b.extent[d]);
+    span[d] = static_cast<int>(last - b.origin[d]) + 1;  // distinct first cells per axis
+    b.extent[d] = span[d] - 1 + W;
   }
-  b.box.assign(cells, 0.0);
+  const int ey = b.extent[1], ez = b.extent[2];
+  // Box rows with room for a whole vector tile starting at any point's first cell.
+  const std::size_t rx = (3 * static_cast<std::size_t>(b.extent[0]) + 2 * L - 1) / L * L;
+  const std::size_t plane_size = rx * static_cast<std::size_t>(ey);
+  double* box = aligned_in(b.box, plane_size * static_cast<std::size_t>(ez), VB);
+  std::fill(box, box + plane_size * static_cast<std::size_t>(ez), 0.0);
   const std::size_t count = static_cast<std::size_t>(b.count);
-  b.wx3.resize(count * 3 * V);
-  b.wy.resize(count * W);
-  b.wz.resize(count * W);
-  b.lx.resize(count);
-  b.ly.resize(count);
-  b.lz.resize(count);
+  // Counting sort of the points by first cell (x, y, z): the points sharing a first (x, y) cell
+  // form one group whose supports coincide in x and y, so a group's plane product has no zero
+  // columns or rows, and inside a group the points covering a plane z are contiguous.
+  const std::size_t keys = static_cast<std::size_t>(span[0]) * span[1] * span[2];
+  b.key.resize(count);
+  b.start.assign(keys + 1, 0);
   for (std::size_t p = 0; p < count; ++p) {
+    int cell[3];
+    for (int d = 0; d < 3; ++d)
+      cell[d] = static_cast<int>(static_cast<long long>(std::ceil(b.u[3 * p + d] - 0.5 * W)) - b.origin[d]);
+    const int key = (cell[0] * span[1] + cell[1]) * span[2] + cell[2];
+    b.key[p] = key;
+    ++b.start[static_cast<std::size_t>(key) + 1];
+  }
+  for (std::size_t k = 0; k < keys; ++k) b.start[k + 1] += b.start[k];
+  b.order.resize(count);
+  {
+    std::vector<long long> next(b.start.begin(), b.start.end() - 1);
+    for (std::size_t p = 0; p < count; ++p)
+      b.order[static_cast<std::size_t>(next[static_cast<std::size_t>(b.key[p])]++)] = static_cast<int>(p);
+  }
+  double* a = aligned_in(b.a, count * AS, VB);
+  b.wy.resize(count * WS);
+  b.wz.resize(count * WS);
+  b.lz.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::size_t p = static_cast<std::size_t>(b.order[i]);
     alignas(64) double w[3][nufft::kPad];
     long long first[3];
     point_weights<W, VB>(*job.kernel, &b.u[3 * p], w, first);
     const double* s = &b.s[3 * p];
-    double* x3 = &b.wx3[p * 3 * V];
-    for (int j = 0; j < V; ++j)
-      for (int c = 0; c < 3; ++c) x3[3 * j + c] = s[c] * w[0][j];
-    for (int j = 0; j < W; ++j) {
-      b.wy[p * W + static_cast<std::size_t>(j)] = w[1][j];
-      b.wz[p * W + static_cast<std::size_t>(j)] = w[2][j];
+    double* row = a + i * AS;
+    for (int j = 0; j < W; ++j)
+      for (int c = 0; c < 3; ++c) row[3 * j + c] = s[c] * w[0][j];
+    for (std::size_t j = 3 * W; j < AS; ++j) row[j] = 0;
+    for (int j = 0; j < WS; ++j) {
+      b.wy[i * WS + static_cast<std::size_t>(j)] = w[1][j];
+      b.wz[i * WS + static_cast<std::size_t>(j)] = w[2][j];
     }
-    b.lx[p] = static_cast<int>(first[0] - b.origin[0]);
-    b.ly[p] = static_cast<int>(first[1] - b.origin[1]);
-    b.lz[p] = static_cast<int>(first[2] - b.origin[2]);
+    b.lz[i] = b.key[p] % span[2];
   }
-  const std::size_t ex3 = 3 * static_cast<std::size_t>(b.extent[0]);
-  const std::size_t plane_size = ex3 * static_cast<std::size_t>(b.extent[1]);
-  for (int z = 0; z < b.extent[2]; ++z) {
-    double* plane = b.box.data() + static_cast<std::size_t>(z) * plane_size;
-    for (std::size_t p = 0; p < count; ++p) {
-      const int iz = z - b.lz[p];
-      if (iz < 0 || iz >= W) continue;
-      const double fz = b.wz[p * W + static_cast<std::size_t>(iz)];
-      // Loaded straight from the weight table (a copy into a local vector array was compiled
-      // as narrow stores and wide reloads, a store-forwarding stall per vector).
-      const double* xs = &b.wx3[p * 3 * V];
-      const double* wy = &b.wy[p * W];
-      double* base = plane + static_cast<std::size_t>(b.ly[p]) * ex3 + 3 * static_cast<std::size_t>(b.lx[p]);
-      for (int iy = 0; iy < W; ++iy) {
-        const double f = fz * wy[iy];
-        double* r = base + static_cast<std::size_t>(iy) * ex3;
-        for (int q = 0; q < NR; ++q) {
-          vec g, x;
-          __builtin_memcpy(&g, r + q * L, sizeof(vec));
-          __builtin_memcpy(&x, xs + q * L, sizeof(vec));
-          g += f * x;
-          __builtin_memcpy(r + q * L, &g, sizeof(vec));
+  for (int gx = 0; gx < span[0]; ++gx) {
+    for (int gy = 0; gy < span[1]; ++gy) {
+      const std::size_t key0 = (static_cast<std::size_t>(gx) * span[1] + gy) * span[2];
+      if (b.start[key0] == b.start[key0 + span[2]]) continue;
+      double* corner = box + static_cast<std::size_t>(gy) * rx + 3 * static_cast<std::size_t>(gx);
+      for (int z = 0; z < span[2] - 1 + W; ++z) {
+        const std::size_t from = static_cast<std::size_t>(b.start[key0 + static_cast<std::size_t>(std::max(0, z - W + 1))]);
+        const std::size_t to = static_cast<std::size_t>(b.start[key0 + static_cast<std::size_t>(std::min(z, span[2] - 1)) + 1]);
+        if (from == to) continue;
+        double* bz = aligned_in(b.bz, (to - from) * WS, VB);
+        for (std::size_t i = from; i < to; ++i) {
+          const double fz = b.wz[i * WS + static_cast<std::size_t>(z - b.lz[i])];
+          const double* wy = &b.wy[i * WS];
+          double* col = bz + (i - from) * WS;
+          for (int q = 0; q < WS / L; ++q) {
+            vec v;
+            __builtin_memcpy(&v, wy + q * L, sizeof(vec));
+            v *= fz;
+            __builtin_memcpy(col + q * L, &v, sizeof(vec));
+          }
         }
+        plane_product_for<VB>(corner + static_cast<std::size_t>(z) * plane_size, rx, NV, W, a + from * AS, AS, bz, WS,
+                              to - from);
+
       }
     }
   }
@@ -300,15 +433,26 @@ CHIHAT_ALWAYS_INLINE void flush_batch(const SpreadJob& job, double* grid, Batch&
     const std::size_t z = static_cast<std::size_t>(wrap(b.origin[2] + bz));
     for (int by = 0; by < b.extent[1]; ++by) {
       const std::size_t y = static_cast<std::size_t>(wrap(b.origin[1] + by));
-      const double* src = b.box.data() + static_cast<std::size_t>(bz) * plane_size + static_cast<std::size_t>(by) * ex3;
+      const double* src = box + static_cast<std::size_t>(bz) * plane_size + static_cast<std::size_t>(by) * rx;
       double* row = grid + z * job.plane_stride + y * job.row_stride;
-      int x = wrap(b.origin[0]);
-      for (int bx = 0; bx < b.extent[0]; ++bx) {
-        double* cell = row + x;
-        cell[0] += src[3 * bx];
-        cell[cs] += src[3 * bx + 1];
-        cell[2 * cs] += src[3 * bx + 2];
-        if (++x == n) x = 0;
+      // Contiguous runs without a wrap test per cell: the grid rows have kPad overrun columns
+      // (folded back after spreading), so a run only splits when it passes them.
+      const int x0 = wrap(b.origin[0]);
+      const int limit = n + nufft::kPad;
+      int done = 0;
+      while (done < b.extent[0]) {
+        const int x = done == 0 ? x0 : x0 + done - n;  // past the overrun: wrapped for real
+        const int run = std::min(b.extent[0] - done, limit - x);
+        double* __restrict c0 = row + x;
+        double* __restrict c1 = row + cs + x;
+        double* __restrict c2 = row + 2 * cs + x;
+        const double* __restrict from = src + 3 * done;
+        for (int i = 0; i < run; ++i) {
+          c0[i] += from[3 * i];
+          c1[i] += from[3 * i + 1];
+          c2[i] += from[3 * i + 2];
+        }
+        done += run;
       }
     }
   }
@@ -598,7 +742,11 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
   const double L = frame.period();
   const std::size_t T = mesh.triangles.size();
   // Volume (the k = 0 coefficient, about the centre: no cancellation from a far origin) and area.
+  // strength_mass[c] = Σ_q |s_{q,c}| = Σ_T A_T·|n_T,c|: the NUFFT's error of component c is
+  // ε_w times it, so |k·ΔG| <= |k|·ε_w·‖strength_mass‖ (Cauchy–Schwarz), which is between S/√3
+  // (an axis-aligned box) and S (a sphere: √3·S/2), never the √3·S of three components at S each.
   double volume = 0, vcomp = 0, area = 0;
+  double strength_mass[3] = {0, 0, 0};
   for (const Triangle& tri : mesh.triangles) {
     const Vec3 a = mesh.vertices[tri[0]] - centre, b = mesh.vertices[tri[1]] - centre,
                c = mesh.vertices[tri[2]] - centre;
@@ -606,8 +754,15 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     const double s = volume + y;
     vcomp = (s - volume) - y;
     volume = s;
-    area += 0.5 * norm(cross(b - a, c - a));
+    const Vec3 twice = cross(b - a, c - a);
+    area += 0.5 * norm(twice);
+    strength_mass[0] += 0.5 * std::abs(twice.x);
+    strength_mass[1] += 0.5 * std::abs(twice.y);
+    strength_mass[2] += 0.5 * std::abs(twice.z);
   }
+  const double nufft_mass =
+      std::sqrt(strength_mass[0] * strength_mass[0] + strength_mass[1] * strength_mass[1] +
+                strength_mass[2] * strength_mass[2]);
   stats.volume = volume;
   stats.area = area;
   if (!(std::abs(volume) > 0)) return make_error(ErrorCode::kInvalidMesh, "spectrum: the mesh bounds no volume");
@@ -693,8 +848,9 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     // Bins of >= 2R + 16 + 1 cells: a piece's footprint reaches R + 16 cells at most past its bin
     // (its points within R, kernel rows of <= 16 cells), so bins two apart never share a cell
     // and the 8 parity classes can be spread in parallel without locks.
-    std::vector<std::uint32_t> bin_of(pieces);
+    std::vector<std::uint32_t> bin_of(pieces), cell_of(pieces);
     std::vector<std::uint16_t> points_of(pieces);
+    const int cells_per_axis = static_cast<int>(std::ceil(n / kBatchSpan));
     job = SpreadJob{};
     job.mesh = &mesh;
     job.split = split.data();
@@ -720,6 +876,12 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
             b = b * static_cast<std::size_t>(nb) + static_cast<std::size_t>(bd);
           }
           bin_of[idx] = static_cast<std::uint32_t>(b);
+          std::uint32_t c = 0;
+          for (int d = 2; d >= 0; --d) {
+            const int cd = std::min(cells_per_axis - 1, static_cast<int>(piece.centroid[d] / kBatchSpan));
+            c = c * static_cast<std::uint32_t>(cells_per_axis) + static_cast<std::uint32_t>(cd);
+          }
+          cell_of[idx] = c;
           if (piece.normal == Vec3{}) {
             points_of[idx] = 0;
           } else {
@@ -739,24 +901,50 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     refs.assign(pieces, PieceRef{});
     piece_points.assign(pieces, 0);
     {
+      std::vector<std::uint32_t> slot_cell(pieces);
       std::vector<std::size_t> cursor(bin_start.begin(), bin_start.end() - 1);
       for (std::size_t t = 0; t < T; ++t) {
         for (std::uint64_t i = offset[t]; i < offset[t + 1]; ++i) {
           const std::size_t slot = cursor[bin_of[i]]++;
           refs[slot] = {static_cast<std::uint32_t>(t), static_cast<std::uint32_t>(i - offset[t])};
           piece_points[slot] = points_of[i];
+          slot_cell[slot] = cell_of[i];
         }
       }
+      // Inside a bin, pieces in order of their batch-sized cell (stable, so deterministic): the
+      // spreader batches consecutive pieces within kBatchSpan cells, and in mesh order those
+      // batches averaged 70 points; sorted, they fill up (docs/spectrum-engine.md §4).
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, bins, 8), [&](const tbb::blocked_range<std::size_t>& r) {
+        std::vector<std::size_t> order;
+        std::vector<PieceRef> refs_tmp;
+        std::vector<std::uint32_t> points_tmp;
+        for (std::size_t b = r.begin(); b != r.end(); ++b) {
+          const std::size_t lo = bin_start[b], hi = bin_start[b + 1];
+          if (hi - lo < 2) continue;
+          order.resize(hi - lo);
+          for (std::size_t i = 0; i < order.size(); ++i) order[i] = lo + i;
+          std::stable_sort(order.begin(), order.end(),
+                           [&](std::size_t x, std::size_t y) { return slot_cell[x] < slot_cell[y]; });
+          refs_tmp.resize(order.size());
+          points_tmp.resize(order.size());
+          for (std::size_t i = 0; i < order.size(); ++i) {
+            refs_tmp[i] = refs[order[i]];
+            points_tmp[i] = piece_points[order[i]];
+          }
+          std::copy(refs_tmp.begin(), refs_tmp.end(), refs.begin() + static_cast<std::ptrdiff_t>(lo));
+          std::copy(points_tmp.begin(), points_tmp.end(), piece_points.begin() + static_cast<std::ptrdiff_t>(lo));
+        }
+      });
     }
     return true;
     };
     if (!plan(quad_share)) return;
 
-    // ---- Width and low band: minimise modelled cost. The NUFFT error |ΔG| <= √3·ε_w·S becomes
-    // |ΔF| <= √3·ε_w·S·L/(2π|k|): modes with |k| < k_req = √3·ε_w·S·L/(2π·share·tol·V) go to
-    // the low band (share = kNufftShare; 2π·½ = π exactly, so this is the old π·tol·V bit for bit).
+    // ---- Width and low band: minimise modelled cost. The NUFFT error |ΔG| <= ε_w·‖S_c‖ becomes
+    // |ΔF| <= ε_w·‖S_c‖·L/(2π|k|): modes with |k| < k_req = ε_w·‖S_c‖·L/(2π·share·tol·V) go to
+    // the low band (share = kNufftShare).
     auto low_radius = [&](int w) {
-      return std::sqrt(3.0) * nufft::predicted_error(w, sigma) * area * L / (2 * kPi * kNufftShare * tol * V);
+      return nufft::predicted_error(w, sigma) * nufft_mass * L / (2 * kPi * kNufftShare * tol * V);
     };
     auto low_modes = [&](double radius) {
       return radius <= 1 ? 0.0 : 2.0 / 3.0 * kPi * radius * radius * radius;
@@ -825,7 +1013,7 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     // The modes the NUFFT serves carry its error (largest at the smallest |k| it serves,
     // max(1, k_req)) plus the main rule's; the low band's modes have their own rule and method.
     // Whatever the chosen width leaves unused goes to the quadrature (5 % kept back): replan.
-    const double nufft_share = std::sqrt(3.0) * nufft::predicted_error(width, sigma) * area * L /
+    const double nufft_share = nufft::predicted_error(width, sigma) * nufft_mass * L /
                                (2 * kPi * std::max(1.0, k_req) * V * tol);
     const double spare = 1.0 - nufft_share - 0.05;
     if (spare > 1.5 * quad_share) {
@@ -869,7 +1057,7 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     job.component_stride = grids[0].component_stride();
     job.plane_stride = grids[0].plane_stride();
     job.row_stride = grids[0].row_stride();
-    const nufft::FftOptions fft{options_.fft_effort, threads, options_.fftw_wisdom_file};
+    const nufft::FftOptions fft{options_.fft_effort, threads, options_.fftw_wisdom_file, K};
     stats.seconds_setup = since(t_start);
     auto t0 = Clock::now();
     if (auto p = grids[0].prepare(fft); !p) {
@@ -1042,7 +1230,7 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     stats.seconds_assemble = since(t0);
     // Model bound on max |ΔF|/V: the quadrature and low-band shares are met by construction;
     // the NUFFT's is at the smallest |k| it serves.
-    const double nufft_bound = std::sqrt(3.0) * nufft::predicted_error(width, sigma) * area * L /
+    const double nufft_bound = nufft::predicted_error(width, sigma) * nufft_mass * L /
                                (2 * kPi * std::max(1.0, k_req) * V);
     stats.predicted_error = std::max(quad_share * tol + nufft_bound, low.modes.empty() ? 0.0 : kLowShare * tol);
   });

@@ -95,6 +95,11 @@ struct FftOptions {
   FftEffort effort = FftEffort::kMeasure;
   int threads = 0;          // 0: the current oneTBB arena's concurrency
   std::string wisdom_file;  // empty: none; else imported once, exported after each new plan
+  // Only modes with every |k_i| <= max_mode are wanted (−1: all). The transform then runs as
+  // three 1D passes and skips the y columns with k_x > max_mode and the z columns outside
+  // |k_x|, |k_y| <= max_mode (at K = 64 on 270³: 57 % of the full 3D transform's work); the
+  // other modes are left undefined.
+  int max_mode = -1;
 };
 
 // Three real n³ grids (components) in FFTW's in-place r2c layout: component c, plane z, row y,
