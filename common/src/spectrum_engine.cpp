@@ -742,11 +742,7 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
   const double L = frame.period();
   const std::size_t T = mesh.triangles.size();
   // Volume (the k = 0 coefficient, about the centre: no cancellation from a far origin) and area.
-  // strength_mass[c] = Σ_q |s_{q,c}| = Σ_T A_T·|n_T,c|: the NUFFT's error of component c is
-  // ε_w times it, so |k·ΔG| <= |k|·ε_w·‖strength_mass‖ (Cauchy–Schwarz), which is between S/√3
-  // (an axis-aligned box) and S (a sphere: √3·S/2), never the √3·S of three components at S each.
   double volume = 0, vcomp = 0, area = 0;
-  double strength_mass[3] = {0, 0, 0};
   for (const Triangle& tri : mesh.triangles) {
     const Vec3 a = mesh.vertices[tri[0]] - centre, b = mesh.vertices[tri[1]] - centre,
                c = mesh.vertices[tri[2]] - centre;
@@ -754,15 +750,14 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     const double s = volume + y;
     vcomp = (s - volume) - y;
     volume = s;
-    const Vec3 twice = cross(b - a, c - a);
-    area += 0.5 * norm(twice);
-    strength_mass[0] += 0.5 * std::abs(twice.x);
-    strength_mass[1] += 0.5 * std::abs(twice.y);
-    strength_mass[2] += 0.5 * std::abs(twice.z);
+    area += 0.5 * norm(cross(b - a, c - a));
   }
-  const double nufft_mass =
-      std::sqrt(strength_mass[0] * strength_mass[0] + strength_mass[1] * strength_mass[1] +
-                strength_mass[2] * strength_mass[2]);
+  // The NUFFT's error bound, ε_w times this: √3·S, each component's strengths summing to <= S.
+  // (The sharper ‖(S_x, S_y, S_z)‖, Σ_q|s_{q,c}| per component, was tried: on the axis-aligned
+  // unit cube it chose w = 12 instead of 13 and the error rose from 4e−14 to 4.9e−13, half the
+  // tolerance, so the error model's constant C, calibrated against √3·S, is not loose enough
+  // for it.)
+  const double nufft_mass = std::sqrt(3.0) * area;
   stats.volume = volume;
   stats.area = area;
   if (!(std::abs(volume) > 0)) return make_error(ErrorCode::kInvalidMesh, "spectrum: the mesh bounds no volume");
@@ -940,8 +935,8 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     };
     if (!plan(quad_share)) return;
 
-    // ---- Width and low band: minimise modelled cost. The NUFFT error |ΔG| <= ε_w·‖S_c‖ becomes
-    // |ΔF| <= ε_w·‖S_c‖·L/(2π|k|): modes with |k| < k_req = ε_w·‖S_c‖·L/(2π·share·tol·V) go to
+    // ---- Width and low band: minimise modelled cost. The NUFFT error |ΔG| <= √3·ε_w·S becomes
+    // |ΔF| <= √3·ε_w·S·L/(2π|k|): modes with |k| < k_req = √3·ε_w·S·L/(2π·share·tol·V) go to
     // the low band (share = kNufftShare).
     auto low_radius = [&](int w) {
       return nufft::predicted_error(w, sigma) * nufft_mass * L / (2 * kPi * kNufftShare * tol * V);
