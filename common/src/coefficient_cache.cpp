@@ -639,6 +639,8 @@ const SpectrumEngine& CoefficientCache::State::spectrum_engine() {
     o.tolerance = options.spectrum_tolerance;
     o.threads = options.eval.threads;
     o.fft_effort = options.spectrum_measure_fft ? nufft::FftEffort::kMeasure : nufft::FftEffort::kEstimate;
+    // Fills are rare and a server should not hold a 0.5 GB grid between them.
+    o.keep_fine_grids = false;
     // Planning a K = 64 grid with FFTW_MEASURE takes seconds; wisdom next to the bands makes
     // that a one-time cost per machine rather than per process.
     if (disk_enabled && options.spectrum_measure_fft) o.fftw_wisdom_file = (directory / ".fftw-wisdom").string();

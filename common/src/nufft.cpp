@@ -208,9 +208,40 @@ int resolve_threads(int threads) {
 
 }  // namespace
 
-void FineGrid::Free::operator()(double* p) const { std::free(p); }
+namespace {
+struct GridPool {
+  std::mutex mutex;
+  std::vector<std::pair<std::size_t, double*>> grids;  // bytes, buffer
+};
+GridPool& grid_pool() {
+  static GridPool* const pool = new GridPool;  // never destroyed, like the plan cache
+  return *pool;
+}
+}  // namespace
 
-Result<FineGrid> FineGrid::create(int n) {
+void FineGrid::Free::operator()(double* p) const {
+  if (pool && bytes <= kPooledBytes) {
+    GridPool& gp = grid_pool();
+    std::lock_guard<std::mutex> lock(gp.mutex);
+    if (gp.grids.size() < kPooledGrids) {
+      gp.grids.emplace_back(bytes, p);
+      return;
+    }
+  }
+  std::free(p);
+}
+
+void FineGrid::release_pooled_grids() {
+  GridPool& gp = grid_pool();
+  std::vector<std::pair<std::size_t, double*>> grids;
+  {
+    std::lock_guard<std::mutex> lock(gp.mutex);
+    grids.swap(gp.grids);
+  }
+  for (auto& g : grids) std::free(g.second);
+}
+
+Result<FineGrid> FineGrid::create(int n, bool reuse) {
   if (n < 4 || n % 2 != 0 || n > 1024) {
     return make_error(ErrorCode::kInvalidArgument, "nufft: fine grid size must be even, 4..1024");
   }
@@ -219,9 +250,21 @@ Result<FineGrid> FineGrid::create(int n) {
   const std::size_t count = 3 * row * static_cast<std::size_t>(n) * static_cast<std::size_t>(n);
   std::size_t bytes = count * sizeof(double);
   bytes = (bytes + 63) / 64 * 64;
-  auto* p = static_cast<double*>(std::aligned_alloc(64, bytes));
+  double* p = nullptr;
+  if (reuse) {
+    GridPool& gp = grid_pool();
+    std::lock_guard<std::mutex> lock(gp.mutex);
+    for (auto it = gp.grids.begin(); it != gp.grids.end(); ++it) {
+      if (it->first == bytes) {
+        p = it->second;
+        gp.grids.erase(it);
+        break;
+      }
+    }
+  }
+  if (!p) p = static_cast<double*>(std::aligned_alloc(64, bytes));
   if (!p) return make_error(ErrorCode::kLimit, "nufft: cannot allocate the fine grid (" + std::to_string(bytes) + " bytes)");
-  return FineGrid(n, row, std::unique_ptr<double[], Free>(p));
+  return FineGrid(n, row, std::unique_ptr<double[], Free>(p, Free{bytes, reuse}));
 }
 
 void FineGrid::zero() {

@@ -1042,7 +1042,7 @@ Result<CoefficientGrid> SpectrumEngine::compute(const TriangleMesh& mesh, const 
     stats.grid_bytes = static_cast<std::size_t>(grid_count) * grid_bytes;
     std::vector<nufft::FineGrid> grids;
     for (int g = 0; g < grid_count; ++g) {
-      auto grid = nufft::FineGrid::create(n);
+      auto grid = nufft::FineGrid::create(n, options_.keep_fine_grids);
       if (!grid) {
         status = grid.error();
         return;

@@ -107,7 +107,15 @@ struct FftOptions {
 // 16 columns of padding per row that spreading may overrun into (fold_x_overrun adds them back).
 class FineGrid {
  public:
-  static Result<FineGrid> create(int n);
+  // `reuse`: take a released grid of the same size if one is pooled, and pool this one when it is
+  // destroyed (at most kPooledGrids grids of at most kPooledBytes each, process-wide, guarded
+  // by a mutex). A pooled grid's pages are already mapped, which saves the first-touch page
+  // faults of the next call (~0.12 s for the 0.5 GB grid at K = 64 on 2 cores); the price is
+  // that memory stays allocated after the call. release_pooled_grids() frees the pool.
+  static constexpr std::size_t kPooledGrids = 2;
+  static constexpr std::size_t kPooledBytes = std::size_t{1} << 30;
+  static Result<FineGrid> create(int n, bool reuse = false);
+  static void release_pooled_grids();
   int n() const { return n_; }
   std::size_t row_stride() const { return row_; }
   std::size_t plane_stride() const { return row_ * static_cast<std::size_t>(n_); }
@@ -137,6 +145,8 @@ class FineGrid {
 
  private:
   struct Free {
+    std::size_t bytes = 0;
+    bool pool = false;
     void operator()(double* p) const;
   };
   FineGrid(int n, std::size_t row, std::unique_ptr<double[], Free> data)

@@ -59,6 +59,10 @@ struct SpectrumOptions {
   nufft::FftEffort fft_effort = nufft::FftEffort::kMeasure;
   std::string fftw_wisdom_file;               // optional FFTW wisdom, imported once and updated
   std::size_t max_memory_bytes = std::size_t{6} << 30;  // fine grids; kLimit beyond
+  // Keep the fine grids allocated between calls (nufft::FineGrid::create's pool): the next call
+  // of the same K skips their first-touch page faults (~0.12 s at K = 64), at the price of up to
+  // two grids (0.5 GB at K = 64) staying allocated after a call.
+  bool keep_fine_grids = true;
 };
 
 // (2K + 1)³ values c_k for |k|∞ <= K, k = (k_x, k_y, k_z), stored at
