@@ -244,6 +244,76 @@ TEST(NufftGrid, SizesAreSmoothAndEven) {
   }
 }
 
+TEST(NufftGrid, PrunedPassesMatchTheFullTransformOnTheWantedModes) {
+  // Random data through the 3D r2c and through the pruned passes (max_mode = 10 of n = 48):
+  // every mode with |k_i| <= 10 must agree to rounding; the others are not computed.
+  const int n = 48, m = 10;
+  auto full = nufft::FineGrid::create(n);
+  auto pruned = nufft::FineGrid::create(n);
+  ASSERT_TRUE(full && pruned);
+  nufft::FftOptions fo{nufft::FftEffort::kEstimate, 1, {}, -1};
+  nufft::FftOptions po{nufft::FftEffort::kEstimate, 1, {}, m};
+  ASSERT_TRUE(full->prepare(fo));
+  ASSERT_TRUE(pruned->prepare(po));
+  full->zero();
+  pruned->zero();
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int c = 0; c < 3; ++c)
+    for (int z = 0; z < n; ++z)
+      for (int y = 0; y < n; ++y)
+        for (int x = 0; x < n; ++x) {
+          const std::size_t at = c * full->component_stride() + z * full->plane_stride() + y * full->row_stride() + x;
+          full->data()[at] = pruned->data()[at] = u(rng);
+        }
+  ASSERT_TRUE(full->forward(fo));
+  ASSERT_TRUE(pruned->forward(po));
+  double worst = 0, scale = 0;
+  for (int c = 0; c < 3; ++c)
+    for (int kx = -m; kx <= m; ++kx)
+      for (int ky = -m; ky <= m; ++ky)
+        for (int kz = -m; kz <= m; ++kz) {
+          worst = std::max(worst, std::abs(full->mode(c, kx, ky, kz) - pruned->mode(c, kx, ky, kz)));
+          scale = std::max(scale, std::abs(full->mode(c, kx, ky, kz)));
+        }
+  EXPECT_GT(scale, 1.0);
+  EXPECT_LE(worst, 1e-12 * scale);
+}
+
+TEST(NufftGrid, PooledGridsAreReusedAndEngineResultsDoNotDependOnIt) {
+  nufft::FineGrid::release_pooled_grids();
+  const double* first = nullptr;
+  {
+    auto g = nufft::FineGrid::create(40, true);
+    ASSERT_TRUE(g);
+    first = g->data();
+  }
+  {
+    auto g = nufft::FineGrid::create(40, true);  // the released one comes back
+    ASSERT_TRUE(g);
+    EXPECT_EQ(g->data(), first);
+  }
+  nufft::FineGrid::release_pooled_grids();
+  // A reused grid is zeroed again: two calls with the pool and one without agree exactly.
+  auto mesh = read_mesh(test::data_dir() / "reference" / "torus-32x16.off");
+  ASSERT_TRUE(mesh) << mesh.error().message;
+  auto frame = ModelFrame::around(bounding_box(*mesh));
+  ASSERT_TRUE(frame);
+  SpectrumOptions pooled = {};
+  pooled.fft_effort = nufft::FftEffort::kEstimate;
+  pooled.threads = 1;
+  SpectrumOptions fresh = pooled;
+  fresh.keep_fine_grids = false;
+  const SpectrumEngine a(pooled), b(fresh);
+  auto g1 = a.coefficients(*mesh, *frame, 6);
+  auto g2 = a.coefficients(*mesh, *frame, 6);
+  auto g3 = b.coefficients(*mesh, *frame, 6);
+  ASSERT_TRUE(g1 && g2 && g3);
+  EXPECT_EQ(g1->values, g2->values);
+  EXPECT_EQ(g1->values, g3->values);
+  nufft::FineGrid::release_pooled_grids();
+}
+
 // ---- The engine.
 
 SpectrumOptions quick(double tol = 1e-12, int threads = 0) {
