@@ -18,6 +18,7 @@
 #include "chihat/common/content_hash.hpp"
 #include "chihat/common/exact_frame_engine.hpp"
 #include "chihat/common/mesh_check.hpp"
+#include "temp_dir.hpp"
 #include "test_support.hpp"
 
 namespace chihat {
@@ -37,25 +38,7 @@ ModelSource source_of(std::shared_ptr<const TriangleMesh> mesh, const Selection&
   return std::move(source.value());
 }
 
-// A fresh, empty directory under the test temporary directory, removed on destruction.
-class TempDir {
- public:
-  TempDir() {
-    std::random_device rd;
-    path_ = std::filesystem::path(::testing::TempDir()) /
-            ("chihat-cache-test-" + std::to_string(rd()) + "-" + std::to_string(rd()));
-    std::filesystem::remove_all(path_);
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  const std::filesystem::path& path() const { return path_; }
-
- private:
-  std::filesystem::path path_;
-};
+using test::TempDir;
 
 std::vector<std::filesystem::path> cache_files(const std::filesystem::path& dir) {
   std::vector<std::filesystem::path> out;

@@ -21,6 +21,7 @@
 #include "chihat/common/mesh.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/mesh_io.hpp"
+#include "temp_dir.hpp"
 
 namespace chihat {
 namespace {
@@ -37,28 +38,7 @@ fs::path data_file(const std::string& name) {
 
 fs::path shared_meshes() { return fs::path(CHIHAT_SHARED_DIR) / "meshes"; }
 
-// A fresh directory per test, removed afterwards.
-class TempDir {
- public:
-  TempDir() {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() /
-            ("chihat-" + std::string(info->test_suite_name()) + "-" + info->name() + "-" + std::to_string(::getpid()));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test::TempDir;
 
 void write_file(const fs::path& path, const std::string& bytes) {
   std::ofstream out(path, std::ios::binary);

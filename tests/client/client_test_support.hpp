@@ -24,6 +24,7 @@
 #include "chihat/common/exact_transform.hpp"
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/model_frame.hpp"
+#include "../temp_dir.hpp"
 
 extern char** environ;
 
@@ -120,23 +121,7 @@ class ChildProcess {
   std::string all_;
 };
 
-// A fresh directory removed at destruction.
-class TempDir {
- public:
-  explicit TempDir(const char* prefix) {
-    std::random_device rd;
-    path_ = std::filesystem::temp_directory_path() / (std::string(prefix) + std::to_string(rd()) + std::to_string(rd()));
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  const std::filesystem::path& path() const { return path_; }
-
- private:
-  std::filesystem::path path_;
-};
+using chihat::test::TempDir;
 
 // chihat-server as a child process over a directory holding knight-1k and the unit cube, on
 // 127.0.0.1 (port 0 picks one; restart() reuses it).

@@ -52,6 +52,7 @@
 #include "core/catalog.hpp"
 #include "core/wire.hpp"
 #include "net_test_client.hpp"
+#include "temp_dir.hpp"
 #include "test_support.hpp"
 
 extern char** environ;
@@ -179,23 +180,6 @@ class ServerProcess {
   int out_fd_ = -1;
 };
 
-class TempDir {
- public:
-  explicit TempDir(const std::string& what) {
-    std::random_device rd;
-    path_ = fs::temp_directory_path() / ("chihat-fault-" + what + "-" + std::to_string(rd()) + std::to_string(rd()));
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
 // The library's values: the models exactly as the server loads them (same catalog code, same
 // frames), every band from the exact engine at rounding level (an in-process memory-only cache
 // with full-spectrum fills off). The server may fill bands from the SpectrumEngine instead
@@ -221,6 +205,8 @@ void library_values(const fs::path& models, Expected& e) {
     e.sources.emplace(model->id, model->source);
   }
 }
+
+using chihat::test::TempDir;
 
 fs::path make_models(const TempDir& dir) {
   const fs::path models = dir.path() / "models";
@@ -355,7 +341,7 @@ int env_int(const char* name, int fallback) {
 
 TEST(Faults, KillDuringCacheWritesThenRestart) {
   const int kills = env_int("CHIHAT_FAULT_KILLS", 40);
-  TempDir dir("kill");
+  TempDir dir("chihat-fault-kill-");
   const fs::path models = make_models(dir);
   const fs::path cache = dir.path() / "cache";
   fs::create_directories(cache);
@@ -569,7 +555,7 @@ void disk_full_scenario(const char* mode, const std::function<void(pid_t)>& fill
 }
 
 TEST(Faults, DiskFullTmpfs) {
-  TempDir dir("tmpfs");
+  TempDir dir("chihat-fault-tmpfs-");
   const fs::path cache = dir.path() / "cache";
   fs::create_directories(cache);
   // 48 KiB: a few low bands fit, the rest of two models' 0..14 (about 190 KB) does not.
@@ -592,7 +578,7 @@ TEST(Faults, DiskFullTmpfs) {
 // Without mount rights: RLIMIT_FSIZE on the server makes every band file above 8 KiB fail with
 // EFBIG (SIGXFSZ ignored, as the server inherits); raising it again is "space returns".
 TEST(Faults, DiskWriteFailsRlimit) {
-  TempDir dir("fsize");
+  TempDir dir("chihat-fault-fsize-");
   const fs::path cache = dir.path() / "cache";
   fs::create_directories(cache);
   struct sigaction ignore {}, previous {};

@@ -33,6 +33,7 @@
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/selection.hpp"
 #include "lod.hpp"
+#include "../temp_dir.hpp"
 
 extern char** environ;
 
@@ -45,22 +46,7 @@ using Clock = std::chrono::steady_clock;
 
 fs::path data_dir() { return CHIHAT_TEST_DATA_DIR; }
 
-class TempDir {
- public:
-  TempDir() {
-    std::random_device rd;
-    path_ = fs::temp_directory_path() / ("chihat-view-test-" + std::to_string(rd()) + std::to_string(rd()));
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using chihat::test::TempDir;
 
 struct ProcessResult {
   int exit_code = -1;  // -1: killed after the timeout
