@@ -52,6 +52,7 @@
 #include "core/catalog.hpp"
 #include "core/wire.hpp"
 #include "net_test_client.hpp"
+#include "server_child.hpp"
 #include "temp_dir.hpp"
 #include "test_support.hpp"
 
@@ -101,83 +102,21 @@ std::size_t count_lines_with(const std::string& text, const std::string& needle)
   return n;
 }
 
-// A chihat-server child: stdout read for its "listening on" line, stderr appended to `log`.
-class ServerProcess {
+// A chihat-server child on the fault tests' settings, stderr appended to `log`.
+class ServerProcess : public chihat::test::ServerChild {
  public:
-  ServerProcess(const fs::path& models, const fs::path& cache, const fs::path& log, std::vector<std::string> extra = {}) {
-    int out[2];
-    if (pipe(out) != 0) return;
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-    posix_spawn_file_actions_addclose(&actions, out[0]);
-    posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    std::vector<std::string> args = {CHIHAT_SERVER_PATH, "--models",     models.string(), "--cache-dir",
-                                     cache.string(),     "--port",       "0",             "--log-level",
-                                     "warn",             "--workers",    "2",             "--max-band",
-                                     std::to_string(kMaxBand), "--rate-limit", "0",       "--shutdown-timeout",
-                                     "2"};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const int spawned = posix_spawn(&pid_, CHIHAT_SERVER_PATH, &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    close(out[1]);
-    if (spawned != 0) {
-      pid_ = -1;
-      close(out[0]);
-      return;
-    }
-    out_fd_ = out[0];
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) kill9();
-    if (out_fd_ >= 0) close(out_fd_);
-  }
-
-  // Waits for the listening line; the port, or 0 when the process exited or said nothing.
-  std::uint16_t wait_listening(std::chrono::milliseconds timeout = 20s) {
-    std::string line;
-    const auto deadline = Clock::now() + timeout;
-    while (line.find('\n') == std::string::npos && Clock::now() < deadline && out_fd_ >= 0) {
-      pollfd p{out_fd_, POLLIN, 0};
-      if (poll(&p, 1, 50) > 0) {
-        char buf[256];
-        const ssize_t n = read(out_fd_, buf, sizeof buf);
-        if (n <= 0) break;
-        line.append(buf, static_cast<std::size_t>(n));
-      }
-    }
-    const std::string prefix = "listening on http://127.0.0.1:";
-    if (line.rfind(prefix, 0) != 0) return 0;
-    return static_cast<std::uint16_t>(std::stoi(line.substr(prefix.size())));
-  }
-  pid_t pid() const { return pid_; }
-  void kill9() {
-    ::kill(pid_, SIGKILL);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-  }
-  // SIGTERM and wait; the exit status (-1 unless a normal exit within 20 s).
-  int terminate() {
-    ::kill(pid_, SIGTERM);
-    int status = 0;
-    const auto deadline = Clock::now() + 20s;
-    pid_t done = 0;
-    while ((done = waitpid(pid_, &status, WNOHANG)) == 0 && Clock::now() < deadline) std::this_thread::sleep_for(10ms);
-    if (done == 0) {
-      kill9();
-      return -1;
-    }
-    pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
+  ServerProcess(const fs::path& models, const fs::path& cache, const fs::path& log, std::vector<std::string> extra = {})
+      : ServerChild(CHIHAT_SERVER_PATH, arguments(models, cache, std::move(extra)), log) {}
 
  private:
-  pid_t pid_ = -1;
-  int out_fd_ = -1;
+  static std::vector<std::string> arguments(const fs::path& models, const fs::path& cache, std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--models",   models.string(), "--cache-dir",        cache.string(),
+                                     "--port",     "0",             "--log-level",        "warn",
+                                     "--workers",  "2",             "--max-band",         std::to_string(kMaxBand),
+                                     "--rate-limit", "0",           "--shutdown-timeout", "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  }
 };
 
 // The library's values: the models exactly as the server loads them (same catalog code, same

@@ -30,6 +30,7 @@
 #include "core/wire.hpp"
 #include "net/server.hpp"
 #include "net_test_client.hpp"
+#include "server_child.hpp"
 #include "server_test_support.hpp"
 
 extern char** environ;
@@ -642,57 +643,20 @@ TEST(LiveServer, ShutdownClosesOpenStreamsWithGoingAway) {
 // chihat-server as a child process: the printed port, a stream, SIGTERM, exit status 0.
 TEST(ServerProcess, SigtermWithAnOpenStreamExitsCleanly) {
   test::ModelDirectory dir;
-  int out[2];
-  ASSERT_EQ(pipe(out), 0);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-  posix_spawn_file_actions_addclose(&actions, out[0]);
-  const std::string models = dir.path().string();
-  std::vector<std::string> args = {CHIHAT_SERVER_PATH, "--models", models, "--port", "0", "--listen", "127.0.0.1",
-                                   "--log-level", "warn", "--shutdown-timeout", "3", "--workers", "2"};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  ASSERT_EQ(posix_spawn(&pid, CHIHAT_SERVER_PATH, &actions, nullptr, argv.data(), environ), 0);
-  posix_spawn_file_actions_destroy(&actions);
-  close(out[1]);
-  std::string line;
-  const auto deadline = Clock::now() + 20s;
-  while (line.find('\n') == std::string::npos && Clock::now() < deadline) {
-    pollfd p{out[0], POLLIN, 0};
-    if (poll(&p, 1, 100) > 0) {
-      char buf[256];
-      const ssize_t n = read(out[0], buf, sizeof buf);
-      if (n <= 0) break;
-      line.append(buf, static_cast<std::size_t>(n));
-    }
-  }
-  close(out[0]);
-  const std::string prefix = "listening on http://127.0.0.1:";
-  ASSERT_EQ(line.rfind(prefix, 0), 0u) << line;
-  const int port = std::stoi(line.substr(prefix.size()));
+  chihat::test::ServerChild server(CHIHAT_SERVER_PATH, {"--models", dir.path().string(), "--port", "0", "--listen", "127.0.0.1",
+                                                        "--log-level", "warn", "--shutdown-timeout", "3", "--workers", "2"});
+  const std::uint16_t port = server.wait_listening();
+  ASSERT_NE(port, 0) << "chihat-server did not print its listening line";
   {
     WsClient client(static_cast<std::uint16_t>(port));
     ASSERT_TRUE(client.open());
     ASSERT_FALSE(client.send(stream_request(1, "knight-1k", 0, 20, v1::ENCODING_FLOAT64, 1000)));
     auto info = client.receive();
     ASSERT_TRUE(info && info->has_model_info());
-    ASSERT_EQ(kill(pid, SIGTERM), 0);
+    ASSERT_EQ(kill(server.pid(), SIGTERM), 0);
     EXPECT_EQ(client.read_until_closed(), static_cast<int>(websocket::close_code::going_away));
   }
-  int status = 0;
-  pid_t done = 0;
-  const auto exit_deadline = Clock::now() + 10s;
-  while ((done = waitpid(pid, &status, WNOHANG)) == 0 && Clock::now() < exit_deadline) std::this_thread::sleep_for(20ms);
-  if (done == 0) {
-    kill(pid, SIGKILL);
-    waitpid(pid, &status, 0);
-    FAIL() << "chihat-server did not exit after SIGTERM";
-  }
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(server.wait_exit(10s), 0) << "chihat-server did not exit cleanly after SIGTERM";
 }
 
 }  // namespace

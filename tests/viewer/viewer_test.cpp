@@ -21,6 +21,7 @@
 #include <fstream>
 #include <map>
 #include <optional>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <string>
@@ -33,6 +34,7 @@
 #include "chihat/common/mesh_check.hpp"
 #include "chihat/common/selection.hpp"
 #include "lod.hpp"
+#include "../server_child.hpp"
 #include "../temp_dir.hpp"
 
 extern char** environ;
@@ -142,58 +144,21 @@ ProcessResult run_process(const std::vector<std::string>& args, std::chrono::sec
 // an isosurface; knight-1k's band 2 stays below 1/2 everywhere).
 class ServerProcess {
  public:
-  ServerProcess() {
+  ServerProcess() : models_("chihat-view-test-models-") {
     fs::copy_file(data_dir() / "reference" / "spot-6k.ply", models_.path() / "spot-6k.ply");
-    int out[2];
-    if (pipe(out) != 0) return;
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-    posix_spawn_file_actions_addclose(&actions, out[0]);
-    std::vector<std::string> args = {CHIHAT_SERVER_PATH, "--models", models_.path().string(), "--port", "0",
-                                     "--listen", "127.0.0.1", "--log-level", "warn", "--workers", "2",
-                                     "--shutdown-timeout", "1"};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    if (posix_spawn(&pid_, CHIHAT_SERVER_PATH, &actions, nullptr, argv.data(), environ) != 0) pid_ = 0;
-    posix_spawn_file_actions_destroy(&actions);
-    close(out[1]);
-    std::string line;
-    const auto deadline = Clock::now() + 20s;
-    while (pid_ && line.find('\n') == std::string::npos && Clock::now() < deadline) {
-      pollfd p{out[0], POLLIN, 0};
-      if (poll(&p, 1, 100) > 0) {
-        char buf[256];
-        const ssize_t n = read(out[0], buf, sizeof buf);
-        if (n <= 0) break;
-        line.append(buf, static_cast<std::size_t>(n));
-      }
-    }
-    close(out[0]);
-    const std::string prefix = "listening on http://127.0.0.1:";
-    if (line.rfind(prefix, 0) == 0) port_ = std::stoi(line.substr(prefix.size()));
+    child_ = std::make_unique<chihat::test::ServerChild>(
+        CHIHAT_SERVER_PATH, std::vector<std::string>{"--models", models_.path().string(), "--port", "0", "--listen",
+                                                     "127.0.0.1", "--log-level", "warn", "--workers", "2",
+                                                     "--shutdown-timeout", "1"});
+    port_ = child_->wait_listening();
   }
-  ~ServerProcess() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGTERM);
-    int status = 0;
-    const auto deadline = Clock::now() + 10s;
-    while (waitpid(pid_, &status, WNOHANG) == 0) {
-      if (Clock::now() > deadline) {
-        kill(pid_, SIGKILL);
-        waitpid(pid_, &status, 0);
-        break;
-      }
-      std::this_thread::sleep_for(10ms);
-    }
-  }
+  ~ServerProcess() { child_->terminate(std::chrono::seconds(10)); }
   int port() const { return port_; }
   std::string url() const { return "ws://127.0.0.1:" + std::to_string(port_); }
 
  private:
-  TempDir models_;
-  pid_t pid_ = 0;
+  TempDir models_;  // declared first: outlives the child
+  std::unique_ptr<chihat::test::ServerChild> child_;
   int port_ = 0;
 };
 
