@@ -159,16 +159,7 @@ fs::path make_models(const TempDir& dir) {
   return models;
 }
 
-v1::ClientMessage stream_request(std::uint32_t id, const std::string& model, int first, int last) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(static_cast<std::uint32_t>(first));
-  r->set_last_band(static_cast<std::uint32_t>(last));
-  r->set_encoding(v1::ENCODING_FLOAT64);
-  return m;
-}
+using test::stream_request;
 
 struct StreamCheck {
   int bands = 0;       // bands received and compared

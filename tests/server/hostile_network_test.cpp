@@ -98,17 +98,7 @@ class RawTcp {
   tcp::socket socket_;
 };
 
-v1::ClientMessage stream_request(std::uint32_t id, const std::string& model, std::uint32_t first, std::uint32_t last,
-                                 v1::Encoding encoding = v1::ENCODING_FLOAT64) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(first);
-  r->set_last_band(last);
-  r->set_encoding(encoding);
-  return m;
-}
+using test::stream_request;
 
 // A masked client frame header (RFC 6455 §5.2) with a zero mask key, claiming `length` bytes.
 std::string frame_header(std::uint8_t opcode, bool fin, std::uint64_t length) {

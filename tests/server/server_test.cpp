@@ -52,18 +52,7 @@ using test::HttpResult;
 using test::run_for;
 using test::WsClient;
 
-v1::ClientMessage stream_request(std::uint32_t id, const std::string& model, std::uint32_t first, std::uint32_t last,
-                                 v1::Encoding encoding = v1::ENCODING_FLOAT64, std::uint64_t rate = 0) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(first);
-  r->set_last_band(last);
-  r->set_encoding(encoding);
-  r->set_max_bytes_per_second(rate);
-  return m;
-}
+using test::stream_request;
 
 struct StreamLog {
   std::optional<v1::ModelInfo> info;
