@@ -339,6 +339,8 @@ Result<bool> FineGrid::prepare(const FftOptions& options) {
                                              cin + plan.z_high_offset, FFTW_FORWARD, key.flags)
                         : nullptr;
     if (!plan.x || !plan.y || !plan.z_low || (m > 1 && !plan.z_high)) {
+      for (fftw_plan made : {plan.x, plan.y, plan.z_low, plan.z_high})
+        if (made) fftw_destroy_plan(made);  // the passes that did plan: not cached, not leaked
       return make_error(ErrorCode::kInternal, "nufft: FFTW could not plan the pruned passes of a " + std::to_string(n_) + "^3 r2c");
     }
   }

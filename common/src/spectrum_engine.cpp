@@ -214,7 +214,8 @@ CHIHAT_ALWAYS_INLINE void point_weights(const nufft::EsKernel& kernel, const dou
 // group's points are added. Measured on armadillo-86k at K = 64 (docs/spectrum-engine.md §4):
 // one load-FMA-store per vector and point row, the earlier scheme, ran at ~2.3 cycles per
 // vector (3.9 s of spreading); aligned rows 2.55 s; tiles over the whole box (with the zeros
-// around each point's support) 1.85 s; tiles per group 1.37 s.
+// around each point's support) 1.85 s; tiles per group 1.68 s; with pieces sorted by 3-cell
+// cube, a vectorised B_z and the fold-back in runs, 1.37 s.
 constexpr double kBatchSpan = 3.0;
 constexpr int kBatchPoints = 512;
 
@@ -225,7 +226,7 @@ struct Batch {
   // Scratch of the flush.
   std::vector<double> a, wy, wz, bz, box;
   std::vector<int> lz, order, key;
-  std::vector<long long> start;
+  std::vector<long long> start, cursor;
   long long origin[3] = {0, 0, 0};
   int extent[3] = {0, 0, 0};
 };
@@ -370,11 +371,9 @@ CHIHAT_ALWAYS_INLINE void flush_batch(const SpreadJob& job, double* grid, Batch&
   }
   for (std::size_t k = 0; k < keys; ++k) b.start[k + 1] += b.start[k];
   b.order.resize(count);
-  {
-    std::vector<long long> next(b.start.begin(), b.start.end() - 1);
-    for (std::size_t p = 0; p < count; ++p)
-      b.order[static_cast<std::size_t>(next[static_cast<std::size_t>(b.key[p])]++)] = static_cast<int>(p);
-  }
+  b.cursor.assign(b.start.begin(), b.start.end() - 1);
+  for (std::size_t p = 0; p < count; ++p)
+    b.order[static_cast<std::size_t>(b.cursor[static_cast<std::size_t>(b.key[p])]++)] = static_cast<int>(p);
   double* a = aligned_in(b.a, count * AS, VB);
   b.wy.resize(count * WS);
   b.wz.resize(count * WS);
@@ -418,7 +417,6 @@ CHIHAT_ALWAYS_INLINE void flush_batch(const SpreadJob& job, double* grid, Batch&
         }
         plane_product_for<VB>(corner + static_cast<std::size_t>(z) * plane_size, rx, NV, W, a + from * AS, AS, bz, WS,
                               to - from);
-
       }
     }
   }
