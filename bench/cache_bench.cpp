@@ -157,7 +157,7 @@ void fill_rows(const std::string& name, const ModelSource& source, const std::ve
     }
     // The cost model's view of the same choice (what consider_spectrum compares).
     const double model_exact =
-        SpectrumEngine::estimated_frame_seconds(tris, mesh.vertices.size(), cumulative_size(B), B, 0);
+        SpectrumEngine::estimated_frame_seconds(tris, cumulative_size(B), 0);
     const double model_spectrum = SpectrumEngine().estimated_seconds(mesh, source.frame, B, 0);
     std::printf("%-18s %7zu %4d %8zu | %11s %11s %8.1fx | %-8s | %.1e | %5.1f ns/pair | %9s %9s\n", name.c_str(),
                 tris, B, cumulative_size(B), format_seconds(before, before_estimated).c_str(),

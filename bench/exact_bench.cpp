@@ -1,11 +1,14 @@
 // exact_bench: throughput of the exact evaluators (triangle·frequency pairs per second) on real
 // meshes at model-frame wavenumbers of bands 16, 32, 64, one thread and all threads:
 //   fan     ExactTransform (signed-tetrahedron fan, scalar; the reference, works for subsets)
-//   frame   ExactFrameEngine (surface form, vectorised, per-axis phase tables; closed meshes)
-// plus the largest difference between the two (relative to V/L³).
+//   frame   ExactFrameEngine (surface form, explicit SIMD kernels; closed meshes)
+// plus the largest difference between the two (relative to V/L³). The frame engine's times are
+// the best of three calls (the VM's run-to-run noise is ~10 %); CHIHAT_EXACT_ISA=baseline or
+// x86-64-v3 measures its narrower kernels.
 //
 // Usage: exact_bench [--meshes DIR] [--seconds S] [MESH ...]
 // Default meshes: knight-1k, bob-11k, armadillo-86k from ../shared/meshes.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -66,9 +69,10 @@ int main(int argc, char** argv) {
   }
   if (names.empty()) names = {"knight-1k.ply", "bob-11k.ply", "armadillo-86k.ply"};
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  std::printf("exact evaluators, ns per triangle-frequency pair; %u hardware threads\n", hw);
+  std::printf("exact evaluators, ns per triangle-frequency pair; %u hardware threads; frame kernels: %s\n", hw,
+              chihat::ExactFrameEngine::kernel_isa());
   std::printf("%-18s %7s %4s %6s | %9s %9s | %9s %9s | %8s %8s | %9s\n", "mesh", "tris", "band", "freqs",
-              "fan 1t", "fan all", "frame 1t", "frame all", "fan/frm", "table s", "max diff");
+              "fan 1t", "fan all", "frame 1t", "frame all", "fan/frm", "build s", "max diff");
   std::mt19937_64 rng(1);
   for (const std::string& name : names) {
     std::filesystem::path path = name;
@@ -83,9 +87,9 @@ int main(int argc, char** argv) {
     const double tris = static_cast<double>(fan.triangle_count());
     const double l3 = frame->period() * frame->period() * frame->period();
     for (int band : {16, 32, 64}) {
-      double table_seconds = 0;
+      double build_seconds = 0;
       std::optional<chihat::ExactFrameEngine> engine;
-      table_seconds = seconds_of([&] { engine.emplace(solid->mesh, *frame, band); });
+      build_seconds = seconds_of([&] { engine.emplace(solid->mesh, *frame, band); });
       // The fan gets enough frequencies for ~`seconds` at ~150 ns/pair; the frame engine 20x more.
       const std::size_t fan_count = std::max<std::size_t>(8, static_cast<std::size_t>(seconds * 7e6 / tris));
       const auto ks = shell(band, fan_count * 20, rng);
@@ -94,17 +98,20 @@ int main(int argc, char** argv) {
       std::vector<std::complex<double>> a, b;
       ns[0] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 1}); });
       ns[1] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 0}); });
-      ns[2] = seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); });
-      ns[3] = seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); });
+      ns[2] = ns[3] = 1e30;
+      for (int rep = 0; rep < 3; ++rep) {
+        ns[2] = std::min(ns[2], seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); }));
+        ns[3] = std::min(ns[3], seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); }));
+      }
       for (int i = 0; i < 2; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(fan_ks.size()));
       for (int i = 2; i < 4; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(ks.size()));
       double diff = 0;
       for (std::size_t i = 0; i < fan_ks.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]) * l3);
       std::printf("%-18s %7.0f %4d %6zu | %9.2f %9.2f | %9.2f %9.2f | %8.1f %8.2f | %9.1e\n", name.c_str(), tris,
-                  band, ks.size(), ns[0], ns[1], ns[2], ns[3], ns[0] / ns[2], table_seconds,
+                  band, ks.size(), ns[0], ns[1], ns[2], ns[3], ns[0] / ns[2], build_seconds,
                   diff / solid->report.volume);
     }
   }
-  std::printf("max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; table s = phase-table build\n");
+  std::printf("max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; build s = ExactFrameEngine construction\n");
   return 0;
 }

@@ -26,6 +26,9 @@ add_library(chihat_common
   src/transfer.cpp
 )
 add_library(chihat::common ALIAS chihat_common)
+# The exact engine's kernels are written as a*b + c expressions that must become FMAs (half the
+# instructions); -std=c++20 alone turns contraction off.
+set_source_files_properties(src/exact_frame_engine.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=fast)
 target_include_directories(chihat_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(chihat_common PUBLIC TBB::tbb Threads::Threads PRIVATE Boost::headers chihat::warnings)
 

@@ -31,6 +31,11 @@ target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TOOL_PATH="$<TARGET_FILE:chihat>")
 add_dependencies(chihat_tests chihat)
 gtest_discover_tests(chihat_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+# The exact engine's narrower kernels (picked by CHIHAT_EXACT_ISA) against the fan on this machine.
+foreach(isa baseline x86-64-v3)
+  add_test(NAME ExactFrameEngine.KernelsFor.${isa} COMMAND chihat_tests --gtest_filter=ExactFrameEngine.*)
+  set_tests_properties(ExactFrameEngine.KernelsFor.${isa} PROPERTIES ENVIRONMENT CHIHAT_EXACT_ISA=${isa} TIMEOUT 300)
+endforeach()
 
 if(TARGET chihat_server_core)
   add_subdirectory(server)

@@ -444,7 +444,9 @@ double max_error_vs_exact(const ModelSource& s, const std::vector<BandPtr>& got,
 // consider_spectrum picks it, by a margin of ~3x here), within the tolerance of the exact engine,
 // on two meshes.
 TEST(CoefficientCache, ManyBandsOfAWholeModelComeFromOneFullSpectrum) {
-  for (const auto& [name, top] : {std::pair{"knight-1k.ply", 24}, std::pair{"spot-6k.ply", 20}}) {
+  // Bands 0..32 of spot-6k: ~1 s band by band on the exact engine, ~0.3 s as one fill (knight-1k's
+  // 0..32 is quicker exact, 0.19 s: CoefficientCache.FewBandsStayExact-like, see below).
+  for (const auto& [name, top] : {std::pair{"spot-6k.ply", 32}}) {
     SCOPED_TRACE(name);
     const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh(name)));
     CacheOptions options;
@@ -496,7 +498,7 @@ TEST(CoefficientCache, FewBandsStayExact) {
 // following bands are memory hits (and on disk).
 TEST(CoefficientCache, BandByBandWalkPrefetchesFromTheFullSpectrum) {
   TempDir dir;
-  const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("knight-1k.ply")));
+  const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("spot-6k.ply")));
   CacheOptions options;
   options.disk_directory = dir.path();
   // Latency is not weighed here (the default, 4, keeps a small mesh's walk exact: checked below).

@@ -34,6 +34,7 @@ double max_error_over_volume(const TriangleMesh& mesh, int max_band) {
 }
 
 TEST(ExactFrameEngine, MatchesTheFanOnReferenceSolids) {
+  std::printf("[ frame engine ] kernels: %s\n", ExactFrameEngine::kernel_isa());
   for (const char* name : {"unit-cube.off", "rotated-box.off", "tetrahedron.off", "icosphere2.off",
                            "torus-32x16.off", "polycube-t.off", "knight-1k.ply", "plate-holes-1k.ply"}) {
     auto solid = load_solid(test::data_dir() / "reference" / name);
@@ -41,6 +42,35 @@ TEST(ExactFrameEngine, MatchesTheFanOnReferenceSolids) {
     const double e = max_error_over_volume(solid->mesh, 10);
     std::printf("[ frame engine ] %-20s bands 0..10: max |c - c_fan|·L³/V = %.2e\n", name, e);
     EXPECT_LT(e, 1e-13) << name;
+  }
+}
+
+// Bands 16-64 put coarse meshes' triangles on all three paths (series, divided difference, mixed
+// blocks); ~300 wavenumbers spread over each shell are checked against the fan.
+TEST(ExactFrameEngine, HighBandsMatchTheFanOnEveryPath) {
+  for (const char* name : {"knight-1k.ply", "plate-holes-1k.ply", "torus-32x16.off"}) {
+    auto solid = load_solid(test::data_dir() / "reference" / name);
+    ASSERT_TRUE(solid) << solid.error().message;
+    auto frame = ModelFrame::around(bounding_box(solid->mesh));
+    ASSERT_TRUE(frame);
+    const ExactTransform fan(solid->mesh);
+    const ExactFrameEngine engine(solid->mesh, *frame, 64);
+    const double l3 = frame->period() * frame->period() * frame->period();
+    for (int band : {16, 33, 64}) {
+      std::vector<Wavenumber> ks;
+      const auto shell = band_wavenumbers(band);
+      for (std::size_t i = 0; i < shell.size(); i += shell.size() / 150) {
+        ks.push_back(shell[i]);
+        ks.push_back({-shell[i][0], shell[i][2], -shell[i][1]});  // other octants and orders
+      }
+      const auto expected = fourier_coefficients(fan, *frame, ks);
+      const auto got = engine.coefficients(ks);
+      double worst = 0;
+      for (std::size_t i = 0; i < ks.size(); ++i) worst = std::max(worst, std::abs(got[i] - expected[i]) * l3);
+      std::printf("[ frame engine ] %-20s band %2d (%zu wavenumbers): max |c - c_fan|·L³/V = %.2e\n", name, band,
+                  ks.size(), worst / fan.volume());
+      EXPECT_LT(worst / fan.volume(), 1e-13) << name << " band " << band;
+    }
   }
 }
 

@@ -661,8 +661,8 @@ void CoefficientCache::State::consider_spectrum(const ModelSource& source, const
   std::size_t pairs_per_triangle = 0;
   for (int b = band; b <= (slot.single && !slot.walk ? band : K); ++b) pairs_per_triangle += band_size(b);
   const TriangleMesh& mesh = *source.mesh;
-  const double exact = SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), mesh.vertices.size(),
-                                                               pairs_per_triangle, band, options.eval.threads);
+  const double exact =
+      SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), pairs_per_triangle, options.eval.threads);
   // Cheap triage before the O(T) estimate: the spectrum costs at least its FFT.
   if (exact < SpectrumEngine::kMinSpectrumSeconds) return;
   const SpectrumEngine& engine = spectrum_engine();
@@ -671,8 +671,8 @@ void CoefficientCache::State::consider_spectrum(const ModelSource& source, const
   if (slot.single && slot.walk) {
     // A streaming client sees band b only after the whole fill: allow at most walk_latency times
     // band b's own exact time, so low bands stay quick and only expensive bands trigger fills.
-    const double alone = SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), mesh.vertices.size(),
-                                                                 band_size(band), band, options.eval.threads);
+    const double alone =
+        SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), band_size(band), options.eval.threads);
     if (!(full * SpectrumEngine::kFillMargin < options.spectrum_walk_latency * alone)) return;
   }
   auto grid = engine.coefficients(mesh, source.frame, K);

@@ -5,232 +5,176 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <numbers>
 #include <stdexcept>
+#include <string_view>
 
 #include "chihat/common/phase.hpp"
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
 // The vector helpers below never cross an ABI boundary (internal linkage, inlined).
 #pragma GCC diagnostic ignored "-Wpsabi"
-
-// The kernel is written with GCC/Clang vector extensions (8 doubles per vector), which compile
-// to AVX-512, AVX2 or SSE2 as available; target_clones builds one copy per ISA and picks the
-// best at load time, so one binary runs everywhere at the speed the CPU allows.
-#if defined(__x86_64__) && defined(__GNUC__) && defined(__linux__) && !defined(CHIHAT_NO_TARGET_CLONES)
-#define CHIHAT_KERNEL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define CHIHAT_KERNEL_CLONES
-#endif
 
 namespace chihat {
 namespace {
 
 constexpr int kLanes = 8;
-using vd = double __attribute__((vector_size(kLanes * sizeof(double))));
-using vl = long __attribute__((vector_size(kLanes * sizeof(long))));
+using vd = double __attribute__((vector_size(kLanes * sizeof(double))));  // a block's 8 lanes
 
-// The same switch points as divided_difference.cpp: a Taylor series about node 0 for spreads
-// <= 1 rad, the recurrence on the widest pair above; the closest pair of a wide triple uses the
-// series of φ(δ) = (e^{-iδ} - 1)/δ below 1/4 rad (12 terms), the plain quotient above.
-constexpr double kTaylorSpread = 1.0;
-constexpr double kPairSeriesGap = 0.25;
-constexpr int kMaxOrder = 20;
-constexpr int kPairOrder = 12;
+// g[0, d1, d2] of exp(-ix) is summed as a Taylor series about the middle node where the spread
+// of the nodes is small and as a divided difference of φ(x) = (exp(-ix) - 1)/x where it is not
+// (docs/exact-engine.md has the error analysis). A block of 8 triangles takes one path for all
+// its lanes whenever it can, since lanes that disagree make it pay for both:
+//   - every spread <= kTaylorAllBelow: the series for all (|d| <= 3, order <= 30);
+//   - every spread > kRecurrenceAllAbove: the divided difference for all (its divisor is then
+//     >= 1/4, so rounding is amplified at most ~8x);
+//   - otherwise the series where spread <= kMixedSplit and the divided difference above.
+// Measured on bob-11k, armadillo-86k and igea-269k at bands 16-64 (random shell wavenumbers):
+// with one split at 1 rad 26-92 % of the blocks needed both paths; with these, 0-25 %.
+constexpr double kTaylorAllBelow = 3.0;
+constexpr double kRecurrenceAllAbove = 0.5;
+constexpr double kMixedSplit = 1.0;
+constexpr int kMaxOrder = 34;
 
-// Smallest Taylor order M with r^{M+1}/(M+1)! < 2^-58 for r = max|d| <= the returned bound.
+constexpr double factorial(int n) {
+  double f = 1;
+  for (int i = 2; i <= n; ++i) f *= i;
+  return f;
+}
+
+// Taylor order by reach, in steps of 1/16 rad: the smallest M with r^{M+1}/(M+1)! < 2^-56 for
+// every r <= (i+1)/16, i = 0..48 (so r <= 3 + 1/16).
 struct OrderTable {
-  std::array<double, kMaxOrder + 1> reach{};
-  OrderTable() {
-    double factorial = 1;
-    for (int m = 0; m <= kMaxOrder; ++m) {
-      factorial *= (m + 1);
-      reach[m] = std::pow(factorial * 0x1p-58, 1.0 / (m + 1));
+  int order[49] = {};
+  constexpr OrderTable() {
+    for (int i = 0; i < 49; ++i) {
+      const double r = (i + 1) / 16.0;
+      int m = 0;
+      double term = r;  // r^{m+1}/(m+1)!
+      while (term >= 0x1p-56 && m < kMaxOrder) {
+        ++m;
+        term *= r / (m + 1);
+      }
+      order[i] = m;
     }
-  }
-  int order_for(double r) const {
-    for (int m = 0; m <= kMaxOrder; ++m) {
-      if (r <= reach[m]) return m;
-    }
-    return kMaxOrder;
   }
 };
+constexpr OrderTable kOrders;
 
-// (-i)^{m+2}/(m+2)!: the Taylor coefficients of g[0, d1, d2] in h_m(d1, d2).
+// (-i)^{m+2}/(m+2)!, the coefficients of h_m in g: real for even m, imaginary for odd m, so each
+// term adds to one part only. even[j] belongs to m = 2j, odd[j] (its imaginary part) to m = 2j + 1.
 struct TaylorCoefficients {
-  std::array<double, kMaxOrder + 1> re{}, im{};
-  std::array<double, kPairOrder + 1> pair_re{}, pair_im{};  // (-i)^{m+1}/(m+1)! for φ
-  TaylorCoefficients() {
-    double f = 0.5;
-    for (int m = 0; m <= kMaxOrder; ++m) {
-      switch ((m + 2) & 3) {
-        case 0: re[m] = f; break;
-        case 1: im[m] = -f; break;
-        case 2: re[m] = -f; break;
-        default: im[m] = f; break;
-      }
-      f /= (m + 3);
-    }
-    f = 1;
-    for (int m = 0; m <= kPairOrder; ++m) {
-      switch ((m + 1) & 3) {
-        case 0: pair_re[m] = f; break;
-        case 1: pair_im[m] = -f; break;
-        case 2: pair_re[m] = -f; break;
-        default: pair_im[m] = f; break;
-      }
-      f /= (m + 2);
+  double even[kMaxOrder / 2 + 1] = {}, odd[kMaxOrder / 2 + 1] = {};
+  constexpr TaylorCoefficients() {
+    for (int j = 0; j <= kMaxOrder / 2; ++j) {
+      even[j] = (j % 2 == 0 ? -1.0 : 1.0) / factorial(2 * j + 2);  // (-i)^{2j+2} = (-1)^{j+1}
+      odd[j] = (j % 2 == 0 ? 1.0 : -1.0) / factorial(2 * j + 3);   // (-i)^{2j+3} = i(-1)^j
     }
   }
 };
-
-const OrderTable& order_table() {
-  static const OrderTable table;
-  return table;
-}
-const TaylorCoefficients& taylor_coefficients() {
-  static const TaylorCoefficients table;
-  return table;
-}
-
-inline vd splat(double v) { return vd{} + v; }
-inline vd vabs(vd a) { return a < 0 ? -a : a; }
-inline vd vmin(vd a, vd b) { return a < b ? a : b; }
-inline vd vmax(vd a, vd b) { return a > b ? a : b; }
-inline double hmax(vd a) {
-  double m = a[0];
-  for (int l = 1; l < kLanes; ++l) m = std::max(m, a[l]);
-  return m;
-}
+constexpr TaylorCoefficients kTaylor;
 
 }  // namespace
 
 namespace detail {
-struct TriangleBlock {
-  vd e1x, e1y, e1z, e2x, e2y, e2z;  // edges v1 - v0, v2 - v0
-  vd nx, ny, nz;                    // (v1 - v0) × (v2 - v0)
-  std::array<std::uint32_t, kLanes> v0, v1, v2;
+// Eight triangles, structure of arrays: edges from v0, the unnormalised normal, and v0 - b, where
+// the block's reference point b = c + grid·L/kReferenceGrid is the lattice point nearest to its
+// first triangle's v0 (c the frame centre, L the period).
+// alignas(64): without AVX the compiler aligns vd to 16 bytes only, but the AVX2 and AVX-512
+// kernels load it with aligned instructions.
+struct alignas(64) TriangleBlock {
+  vd e1x, e1y, e1z, e2x, e2y, e2z;
+  vd nx, ny, nz;
+  vd ox, oy, oz;
+  std::int32_t grid[3];
 };
 }  // namespace detail
 
 namespace {
 
-// Wavenumbers evaluated together in one pass over the triangles, so each block's data is loaded
-// once for all of them. Measured on bob-11k and armadillo-86k it is neutral (the kernel is
-// compute-bound there), so the group stays small.
-constexpr int kGroup = 4;
+// Reference points lie on a lattice of G = kReferenceGrid steps per period, so their phases are
+// G-th roots of unity picked by an integer (k·grid mod G): one table of 16 KB instead of per-axis
+// tables per block (which cost ~10 % of the time in memory traffic on igea-269k).
+constexpr int kReferenceGrid = 1024;
+
+// Wavenumbers evaluated in one pass over the blocks, so a block is loaded once for all of them.
+constexpr int kGroup = 8;
+// Blocks per pass, sharing one Taylor-order bound.
+constexpr std::size_t kChunkBlocks = 256;
 
 struct FrequencyGroup {
   int count = 0;
-  double kx[kGroup], ky[kGroup], kz[kGroup];
-  const double* phase_re[kGroup];
-  const double* phase_im[kGroup];
-  double result_re[kGroup], result_im[kGroup];
+  double kx[kGroup], ky[kGroup], kz[kGroup];  // integers as doubles
+  int ikx[kGroup], iky[kGroup], ikz[kGroup];   // and as integers
+  int order_all[kGroup], order_mixed[kGroup];  // Taylor orders for the current chunk
 };
 
-// (w·N)·g of one block for one wavenumber (k in integers as doubles, scale = 2π/L), added to acc.
-__attribute__((always_inline)) inline void add_block_term(const detail::TriangleBlock& blk, const double* phase_re,
-                                                          const double* phase_im, double kx, double ky, double kz,
-                                                          double scale, vd& acc_re, vd& acc_im) {
-  const TaylorCoefficients& tc = taylor_coefficients();
-  const OrderTable& orders = order_table();
-  {
-    const vd d1 = scale * (kx * blk.e1x + ky * blk.e1y + kz * blk.e1z);
-    const vd d2 = scale * (kx * blk.e2x + ky * blk.e2y + kz * blk.e2z);
-    const vd wn = kx * blk.nx + ky * blk.ny + kz * blk.nz;
-    vd p0r, p0i, p1r, p1i, p2r, p2i;
-    for (int l = 0; l < kLanes; ++l) {
-      p0r[l] = phase_re[blk.v0[l]];
-      p0i[l] = phase_im[blk.v0[l]];
-      p1r[l] = phase_re[blk.v1[l]];
-      p1i[l] = phase_im[blk.v1[l]];
-      p2r[l] = phase_re[blk.v2[l]];
-      p2i[l] = phase_im[blk.v2[l]];
-    }
-    const vd zero = vd{};
-    const vd lo = vmin(zero, vmin(d1, d2));
-    const vd hi = vmax(zero, vmax(d1, d2));
-    const vd spread = hi - lo;
-    const vl taylor_lane = spread <= kTaylorSpread;
-    bool any_taylor = false, all_taylor = true;
-    for (int l = 0; l < kLanes; ++l) {
-      any_taylor |= taylor_lane[l] != 0;
-      all_taylor &= taylor_lane[l] != 0;
-    }
-    vd g_re = vd{}, g_im = vd{};
-    if (any_taylor) {
-      // g[0, d1, d2] = Σ_m (-i)^{m+2} h_m(d1, d2)/(m+2)!, h_m = d1^m + d2 h_{m-1}; about node 0 the
-      // |d| are bounded by the spread, so the order follows from max|d| over the Taylor lanes.
-      const vd reach = vmax(vabs(d1), vabs(d2));
-      const int order = orders.order_for(hmax(taylor_lane ? reach : zero));
-      vd h = splat(1.0), power = splat(1.0);
-      vd sr = splat(tc.re[0]), si = splat(tc.im[0]);
-      for (int m = 1; m <= order; ++m) {
-        power *= d1;
-        h = power + d2 * h;
-        sr += tc.re[m] * h;
-        si += tc.im[m] * h;
-      }
-      g_re = p0r * sr - p0i * si;
-      g_im = p0r * si + p0i * sr;
-    }
-    if (!all_taylor) {
-      // Label the closest pair (P, Q) and the third node R; then |x_R - x_Q| and |x_R - x_P|
-      // are at least half the spread (> 1/2), and g = (g[Q,R] - g[P,Q]) / (x_R - x_P).
-      const vd gap01 = vabs(d1), gap02 = vabs(d2), gap12 = vabs(d1 - d2);
-      const vl case01 = (gap01 <= gap02) & (gap01 <= gap12);
-      const vl case02 = ~case01 & (gap02 <= gap12);
-      // case01: P=0,Q=1,R=2   case02: P=0,Q=2,R=1   else: P=1,Q=2,R=0
-      const vd xp = case01 ? zero : (case02 ? zero : d1);
-      const vd xq = case01 ? d1 : d2;
-      const vd xr = case01 ? d2 : (case02 ? d1 : zero);
-      const vd epr = case01 ? p0r : (case02 ? p0r : p1r), epi = case01 ? p0i : (case02 ? p0i : p1i);
-      const vd eqr = case01 ? p1r : p2r, eqi = case01 ? p1i : p2i;
-      const vd err = case01 ? p2r : (case02 ? p1r : p0r), eri = case01 ? p2i : (case02 ? p1i : p0i);
-      const vd inv_qr = 1.0 / (xr - xq);
-      const vd gqr_re = (err - eqr) * inv_qr, gqr_im = (eri - eqi) * inv_qr;
-      const vd delta = xq - xp;
-      const vd inv_delta = 1.0 / delta;
-      vd gpq_re = (eqr - epr) * inv_delta, gpq_im = (eqi - epi) * inv_delta;
-      const vl pair_series = vabs(delta) < kPairSeriesGap;
-      bool any_series = false;
-      for (int l = 0; l < kLanes; ++l) any_series |= pair_series[l] != 0;
-      if (any_series) {
-        vd pr = splat(tc.pair_re[kPairOrder]), pi = splat(tc.pair_im[kPairOrder]);
-        for (int m = kPairOrder - 1; m >= 0; --m) {
-          pr = pr * delta + tc.pair_re[m];
-          pi = pi * delta + tc.pair_im[m];
-        }
-        const vd sr = epr * pr - epi * pi, si = epr * pi + epi * pr;
-        gpq_re = pair_series ? sr : gpq_re;
-        gpq_im = pair_series ? si : gpq_im;
-      }
-      const vd inv_pr = 1.0 / (xr - xp);
-      const vd rr = (gqr_re - gpq_re) * inv_pr, ri = (gqr_im - gpq_im) * inv_pr;
-      g_re = taylor_lane ? g_re : rr;
-      g_im = taylor_lane ? g_im : ri;
-    }
-    acc_re += wn * g_re;
-    acc_im += wn * g_im;
+// The kernels are compiled once per instruction set and the widest the CPU has is picked at run
+// time, so one binary runs everywhere. Each copy is compiled inside its own `#pragma GCC target`
+// region: with target_clones (or a target attribute on a caller of inlined code) GCC 12 lowers
+// the vector comparisons for the baseline ISA first, and the AVX-512 copy kept ~70 scalar
+// compares per block (bob-11k band 64: 16.4 ns/pair that way, 6.4 ns in a pragma region, same
+// code otherwise).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(CHIHAT_NO_ISA_DISPATCH)
+#define CHIHAT_ISA_DISPATCH 1
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v4")
+#define CHIHAT_KERNEL_AVX512 1
+#define CHIHAT_KERNEL_LANES 8
+namespace isa_v4 {
+#include "exact_frame_kernel.inc"
+}  // namespace isa_v4
+#undef CHIHAT_KERNEL_AVX512
+#undef CHIHAT_KERNEL_LANES
+#pragma GCC pop_options
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v3")
+#define CHIHAT_KERNEL_LANES 4
+namespace isa_v3 {
+#include "exact_frame_kernel.inc"
+}  // namespace isa_v3
+#undef CHIHAT_KERNEL_LANES
+#pragma GCC pop_options
+#endif
+#define CHIHAT_KERNEL_LANES 2
+namespace isa_baseline {
+#include "exact_frame_kernel.inc"
+}  // namespace isa_baseline
+#undef CHIHAT_KERNEL_LANES
+
+struct Kernels {
+  decltype(&isa_baseline::accumulate) accumulate = &isa_baseline::accumulate;
+  const char* isa = "baseline";
+};
+
+// The widest instruction set the CPU has, or a narrower one named by CHIHAT_EXACT_ISA (baseline,
+// x86-64-v3; for tests and benches of the fallbacks on an AVX-512 machine). A wider name than the
+// CPU supports gets what it supports.
+Kernels pick_kernels() {
+  Kernels k;
+#ifdef CHIHAT_ISA_DISPATCH
+  const char* wanted = std::getenv("CHIHAT_EXACT_ISA");
+  const std::string_view want = wanted ? wanted : "";
+  __builtin_cpu_init();
+  if (want != "baseline" && want != "x86-64-v3" && __builtin_cpu_supports("x86-64-v4")) {
+    k = {&isa_v4::accumulate, "x86-64-v4 (AVX-512)"};
+  } else if (want != "baseline" && __builtin_cpu_supports("x86-64-v3")) {
+    k = {&isa_v3::accumulate, "x86-64-v3 (AVX2, FMA)"};
   }
+#endif
+  return k;
 }
 
-CHIHAT_KERNEL_CLONES
-void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, double scale, FrequencyGroup& group) {
-  vd acc_re[kGroup] = {}, acc_im[kGroup] = {};
-  for (std::size_t b = 0; b < block_count; ++b) {
-    for (int f = 0; f < group.count; ++f) {
-      add_block_term(blocks[b], group.phase_re[f], group.phase_im[f], group.kx[f], group.ky[f], group.kz[f], scale,
-                     acc_re[f], acc_im[f]);
-    }
-  }
-  for (int f = 0; f < group.count; ++f) {
-    double re = 0, im = 0;
-    for (int l = 0; l < kLanes; ++l) re += acc_re[f][l], im += acc_im[f][l];
-    group.result_re[f] = re;
-    group.result_im[f] = im;
-  }
+const Kernels& kernels() {
+  static const Kernels picked = pick_kernels();
+  return picked;
 }
 
 }  // namespace
@@ -242,35 +186,51 @@ ExactFrameEngine::ExactFrameEngine(const TriangleMesh& mesh, const ModelFrame& f
         return ExactTransform(mesh, all, frame.centre());
       }()) {
   if (max_band < 0) throw std::invalid_argument("ExactFrameEngine: max_band < 0");
-  table_size_ = max_band + 2;
+  component_limit_ = max_band + 2;
   triangle_count_ = mesh.triangles.size();
-  vertex_count_ = mesh.vertices.size();
-  const std::size_t nv = vertex_count_;
-  table_re_.assign(3 * static_cast<std::size_t>(table_size_) * nv, 0.0);
-  table_im_.assign(table_re_.size(), 0.0);
-  const long double inv_period = 1.0L / frame.period();
-  for (int axis = 0; axis < 3; ++axis) {
-    for (std::size_t v = 0; v < nv; ++v) {
-      // Exact phases for every entry (no recurrence drift): u/L in long double, times k.
-      const long double t = (static_cast<long double>(mesh.vertices[v][axis]) - frame.centre()[axis]) * inv_period;
-      for (int k = 0; k < table_size_; ++k) {
-        const std::complex<double> p = cycles_phase(t * k);
-        const std::size_t at = (static_cast<std::size_t>(axis) * table_size_ + k) * nv + v;
-        table_re_[at] = p.real();
-        table_im_[at] = p.imag();
-      }
-    }
-  }
   const std::size_t block_count = (triangle_count_ + kLanes - 1) / kLanes;
+  // Blocks are runs of 8 consecutive triangles (so a block is spatially compact and its offsets
+  // from the reference are small), ordered by their longest edge, so that a chunk's Taylor-order
+  // bound is close to every one of its blocks' own.
+  auto longest_edge = [&](std::size_t b) {
+    double longest = 0;
+    for (std::size_t t = b * kLanes; t < std::min(triangle_count_, (b + 1) * kLanes); ++t) {
+      const Triangle& tri = mesh.triangles[t];
+      const Vec3 a = mesh.vertices[tri[0]];
+      const Vec3 v1 = mesh.vertices[tri[1]], v2 = mesh.vertices[tri[2]];
+      longest = std::max({longest, norm(v1 - a), norm(v2 - a), norm(v2 - v1)});
+    }
+    return longest;
+  };
+  std::vector<double> edge(block_count);
+  std::vector<std::size_t> order(block_count);
+  for (std::size_t b = 0; b < block_count; ++b) edge[b] = longest_edge(b), order[b] = b;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return edge[x] < edge[y]; });
+  chunk_edge_.assign((block_count + kChunkBlocks - 1) / kChunkBlocks, 0.0);
+  for (std::size_t i = 0; i < block_count; ++i) {
+    chunk_edge_[i / kChunkBlocks] = std::max(chunk_edge_[i / kChunkBlocks], edge[order[i]]);
+  }
+  // Offsets from the reference in long double: v - c loses ~1e-16·L in double, which at |k| ~ 100
+  // would be a phase error of ~1e-13; the small offset itself is then exact to rounding.
+  const long double period = frame.period();
+  const long double spacing = period / kReferenceGrid;
   blocks_.resize(block_count);
-  for (std::size_t b = 0; b < block_count; ++b) {
-    detail::TriangleBlock& blk = blocks_[b];
+  for (std::size_t i = 0; i < block_count; ++i) {
+    const std::size_t b = order[i];
+    detail::TriangleBlock& blk = blocks_[i];
+    const Vec3 first = mesh.vertices[mesh.triangles[b * kLanes][0]];
+    long double reference[3];
+    for (int axis = 0; axis < 3; ++axis) {
+      const long double u = static_cast<long double>(first[axis]) - frame.centre()[axis];
+      blk.grid[axis] = static_cast<std::int32_t>(std::llround(u / spacing));
+      reference[axis] = static_cast<long double>(frame.centre()[axis]) + blk.grid[axis] * spacing;
+    }
     for (int l = 0; l < kLanes; ++l) {
       const std::size_t t = b * kLanes + static_cast<std::size_t>(l);
-      if (t >= triangle_count_) {  // padding: a zero triangle at vertex 0 contributes w·N = 0
+      if (t >= triangle_count_) {  // padding: a zero triangle at the reference contributes k·N = 0
         blk.e1x[l] = blk.e1y[l] = blk.e1z[l] = blk.e2x[l] = blk.e2y[l] = blk.e2z[l] = 0;
         blk.nx[l] = blk.ny[l] = blk.nz[l] = 0;
-        blk.v0[l] = blk.v1[l] = blk.v2[l] = 0;
+        blk.ox[l] = blk.oy[l] = blk.oz[l] = 0;
         continue;
       }
       const Triangle& tri = mesh.triangles[t];
@@ -279,37 +239,26 @@ ExactFrameEngine::ExactFrameEngine(const TriangleMesh& mesh, const ModelFrame& f
       blk.e1x[l] = e1.x, blk.e1y[l] = e1.y, blk.e1z[l] = e1.z;
       blk.e2x[l] = e2.x, blk.e2y[l] = e2.y, blk.e2z[l] = e2.z;
       blk.nx[l] = n.x, blk.ny[l] = n.y, blk.nz[l] = n.z;
-      blk.v0[l] = tri[0], blk.v1[l] = tri[1], blk.v2[l] = tri[2];
+      blk.ox[l] = static_cast<double>(static_cast<long double>(a.x) - reference[0]);
+      blk.oy[l] = static_cast<double>(static_cast<long double>(a.y) - reference[1]);
+      blk.oz[l] = static_cast<double>(static_cast<long double>(a.z) - reference[2]);
     }
   }
+  // exp(-2πi m/G): the phase of a reference is roots_[(k·grid) mod G], exact for every k.
+  roots_re_.resize(kReferenceGrid);
+  roots_im_.resize(kReferenceGrid);
+  for (int m = 0; m < kReferenceGrid; ++m) {
+    const std::complex<double> p = cycles_phase(static_cast<long double>(m) / kReferenceGrid);
+    roots_re_[m] = p.real();
+    roots_im_[m] = p.imag();
+  }
 }
+
+const char* ExactFrameEngine::kernel_isa() { return kernels().isa; }
 
 ExactFrameEngine::~ExactFrameEngine() = default;
 ExactFrameEngine::ExactFrameEngine(ExactFrameEngine&&) noexcept = default;
 ExactFrameEngine& ExactFrameEngine::operator=(ExactFrameEngine&&) noexcept = default;
-
-void ExactFrameEngine::fill_vertex_phases(const Wavenumber& k, double* phase_re, double* phase_im) const {
-  const std::size_t nv = vertex_count_;
-  const int ts = table_size_;
-  auto row = [&](int axis, int kk) {
-    return (static_cast<std::size_t>(axis) * ts + static_cast<std::size_t>(std::abs(kk))) * nv;
-  };
-  const double* xr = table_re_.data() + row(0, k[0]);
-  const double* xi = table_im_.data() + row(0, k[0]);
-  const double* yr = table_re_.data() + row(1, k[1]);
-  const double* yi = table_im_.data() + row(1, k[1]);
-  const double* zr = table_re_.data() + row(2, k[2]);
-  const double* zi = table_im_.data() + row(2, k[2]);
-  // exp(-2πi k_a u_a/L) for k_a < 0 is the conjugate of the |k_a| entry.
-  const double sx = k[0] < 0 ? -1.0 : 1.0, sy = k[1] < 0 ? -1.0 : 1.0, sz = k[2] < 0 ? -1.0 : 1.0;
-  for (std::size_t v = 0; v < nv; ++v) {
-    const double ar = xr[v], ai = sx * xi[v], br = yr[v], bi = sy * yi[v];
-    const double cr = zr[v], ci = sz * zi[v];
-    const double abr = ar * br - ai * bi, abi = ar * bi + ai * br;
-    phase_re[v] = abr * cr - abi * ci;
-    phase_im[v] = abr * ci + abi * cr;
-  }
-}
 
 std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const Wavenumber> ks,
                                                                  const EvalOptions& options) const {
@@ -319,7 +268,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
   for (std::size_t i = 0; i < ks.size(); ++i) {
     const Wavenumber& k = ks[i];
     for (int a = 0; a < 3; ++a) {
-      if (std::abs(k[a]) >= table_size_) {
+      if (std::abs(k[a]) >= component_limit_) {
         throw std::out_of_range("ExactFrameEngine: wavenumber beyond max_band + 1");
       }
     }
@@ -335,17 +284,11 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
     const auto fan_values = fourier_coefficients(fan_, frame_, fan_ks, options);
     for (std::size_t j = 0; j < fan_slots.size(); ++j) out[fan_slots[j]] = fan_values[j];
   }
-  struct Scratch {
-    std::vector<double> re, im;
-  };
-  tbb::enumerable_thread_specific<Scratch> scratch;
   const double period = frame_.period();
   const double scale = 2 * std::numbers::pi / period;
   const std::size_t groups = (surface_slots.size() + kGroup - 1) / kGroup;
+  const std::size_t block_count = blocks_.size();
   auto body = [&](const tbb::blocked_range<std::size_t>& r) {
-    Scratch& s = scratch.local();
-    s.re.resize(kGroup * vertex_count_);
-    s.im.resize(kGroup * vertex_count_);
     for (std::size_t g = r.begin(); g != r.end(); ++g) {
       FrequencyGroup group;
       const std::size_t first = g * kGroup;
@@ -353,19 +296,31 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
       for (int f = 0; f < group.count; ++f) {
         const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
         group.kx[f] = k[0], group.ky[f] = k[1], group.kz[f] = k[2];
-        group.phase_re[f] = s.re.data() + static_cast<std::size_t>(f) * vertex_count_;
-        group.phase_im[f] = s.im.data() + static_cast<std::size_t>(f) * vertex_count_;
-        fill_vertex_phases(k, s.re.data() + static_cast<std::size_t>(f) * vertex_count_,
-                           s.im.data() + static_cast<std::size_t>(f) * vertex_count_);
+        group.ikx[f] = k[0], group.iky[f] = k[1], group.ikz[f] = k[2];
       }
-      accumulate(blocks_.data(), blocks_.size(), scale, group);
+      alignas(64) vd acc_re[kGroup] = {};
+      alignas(64) vd acc_im[kGroup] = {};
+      for (std::size_t chunk = 0; chunk < block_count; chunk += kChunkBlocks) {
+        const std::size_t count = std::min(kChunkBlocks, block_count - chunk);
+        for (int f = 0; f < group.count; ++f) {
+          // |d_j| <= scale·|k|·(longest edge), and <= the spread bound of the block's path.
+          const double k_norm = std::sqrt(group.kx[f] * group.kx[f] + group.ky[f] * group.ky[f] +
+                                          group.kz[f] * group.kz[f]);
+          const double reach = scale * k_norm * chunk_edge_[chunk / kChunkBlocks];
+          group.order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
+          group.order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
+        }
+        kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), scale, group, acc_re,
+                             acc_im);
+      }
       for (int f = 0; f < group.count; ++f) {
+        double re = 0, im = 0;
+        for (int l = 0; l < kLanes; ++l) re += acc_re[f][l], im += acc_im[f][l];
         const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
         // c_k = F(k/L)/L³ = -i·acc / (2π |k|² L²)   (w·N = (k·N)/L folded in).
         const double k2 = double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2];
         const double factor = 1.0 / (2 * std::numbers::pi * k2 * period * period);
-        out[surface_slots[first + static_cast<std::size_t>(f)]] = {group.result_im[f] * factor,
-                                                                   -group.result_re[f] * factor};
+        out[surface_slots[first + static_cast<std::size_t>(f)]] = {im * factor, -re * factor};
       }
     }
   };

@@ -127,23 +127,23 @@ class SpectrumEngine {
   static double estimated_exact_seconds(std::size_t triangles, std::size_t coefficients, int threads);
   // This engine for K, from the mesh's size statistics (an O(T) pass, no allocation of grids).
   double estimated_seconds(const TriangleMesh& mesh, const ModelFrame& frame, int K, int threads) const;
-  // The exact frame engine (exact_frame_engine.hpp) on `pairs_per_triangle` canonical wavenumbers
-  // of bands <= max_band, phase tables included: what the coefficient cache weighs a fill against.
-  static double estimated_frame_seconds(std::size_t triangles, std::size_t vertices, std::size_t pairs_per_triangle,
-                                        int max_band, int threads);
+  // The exact frame engine (exact_frame_engine.hpp) on `pairs_per_triangle` canonical wavenumbers,
+  // its construction included: what the coefficient cache weighs a fill against.
+  static double estimated_frame_seconds(std::size_t triangles, std::size_t pairs_per_triangle, int threads);
   // True when the full spectrum (all (2K+1)³) is cheaper than `coefficients` exact evaluations.
   bool prefer_spectrum(const TriangleMesh& mesh, const ModelFrame& frame, int K, std::size_t coefficients,
                        int threads) const;
 
   // Measured constants of the cost model (ns, one thread of the development VM, docs/PERFORMANCE.md).
   static constexpr double kExactNsPerPair = 250;
-  static constexpr double kFrameNsPerPair = 40;          // ExactFrameEngine, one thread, per pair
-  static constexpr double kFrameTableNsPerEntry = 20;    // its phase tables, per vertex·axis·k
+  static constexpr double kFrameNsPerPair = 4.5;         // ExactFrameEngine, one thread, per pair
+  static constexpr double kFrameBuildNsPerTriangle = 200;  // its construction
   static constexpr double kMinSpectrumSeconds = 0.02;    // below this exact work, never a spectrum
-  // Measured in one run on knight-1k / bob-11k / armadillo-86k, bands 4..64 (docs/spectrum-engine.md
-  // §9): real/estimated time is 3–4x larger for this engine than for the frame engine, so a
-  // fill is chosen only when estimated_seconds·kFillMargin < estimated_frame_seconds.
-  static constexpr double kFillMargin = 3.5;
+  // Measured on a quiet machine (cache_bench --fill, knight-1k / spot-6k / bob-11k, bands 0..8-32;
+  // docs/PERFORMANCE.md): the frame estimate is within 0.9-1.1x of real fills, the spectrum's
+  // real/estimated time 1.1-1.3x, so a fill is chosen only when estimated_seconds·kFillMargin <
+  // estimated_frame_seconds. (3.5 before the exact engine's rewrite, measured under load.)
+  static constexpr double kFillMargin = 1.3;
   static constexpr double kSpreadNsPerCell = 0.30;    // per point per w³ (three components)
   static constexpr double kFftNsPerCellLog = 0.25;    // per cell per log2(cells), three r2c
   static constexpr double kPointNs = 30;              // per quadrature node besides spreading
