@@ -4,7 +4,8 @@
 //      Π_{k≠j} w·(v_j − v_k), exponentials by sincos; timed on a sample and scaled to the grid;
 //  (b) voxelisation at 2K cells per axis of the period (z-column parity) + FFTW r2c (MEASURE
 //      plan, planning not timed), error of the voxel estimate against the exact engine;
-//  (c) the exact engine (ExactTransform + fourier_coefficients), on the sample, scaled;
+//  (c) the exact batch engine (ExactFrameEngine, all threads), on the sample, scaled (the fan,
+//      ExactTransform + fourier_coefficients, gives the reference values of the error columns);
 //  (d) SpectrumEngine, the whole grid (first call including FFTW planning, then the best of two).
 // Errors are max |c − c_exact|/(V/L³) = max |ΔF|/V on the sample (low |k| plus random k).
 // Memory: peak RSS during each method above the RSS before it (VmHWM reset via clear_refs).
@@ -189,17 +190,6 @@ std::vector<Wavenumber> sample(int K, int count, std::mt19937_64& rng) {
   return ks;
 }
 
-std::size_t canonical_count(const std::vector<Wavenumber>& ks) {
-  std::vector<Wavenumber> c;
-  for (auto k : ks) {
-    bool neg = k[0] < 0 || (k[0] == 0 && (k[1] < 0 || (k[1] == 0 && k[2] < 0)));
-    if (neg) k = {-k[0], -k[1], -k[2]};
-    c.push_back(k);
-  }
-  std::sort(c.begin(), c.end());
-  return static_cast<std::size_t>(std::unique(c.begin(), c.end()) - c.begin());
-}
-
 std::string fmt_time(double s) {
   char buf[32];
   if (s >= 3600) std::snprintf(buf, sizeof buf, "%.1f h", s / 3600);
@@ -287,7 +277,7 @@ int main(int argc, char** argv) {
               "(a),(c) timed on a sample of k and scaled to the (2K+1)^3/2 canonical coefficients; errors = max |dF|/V on the sample\n\n",
               threads);
   if (sigmas.empty()) {
-    std::printf("| mesh | T | K | (a) paper, scaled | (a) err | (b) voxel+r2c | (b) err | (c) exact, scaled | (d) engine first | (d) engine | (d) err | (d) w / n / M | (d) MB | (b) MB | (a)/(d) | (c)/(d) | (b)/(d) |\n");
+    std::printf("| mesh | T | K | (a) paper, scaled | (a) err | (b) voxel+r2c | (b) err | (c) exact batch, scaled | (d) engine first | (d) engine | (d) err | (d) w / n / M | (d) MB | (b) MB | (a)/(d) | (c)/(d) | (b)/(d) |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   }
   std::mt19937_64 rng(2024);
@@ -379,14 +369,25 @@ int main(int argc, char** argv) {
       // Sample size: about 20 s of exact-engine work at most.
       const int count = std::max(40, std::min(sample_size, static_cast<int>(2e8 / T)));
       const auto ks = sample(K, count, rng);
-      const double unique = static_cast<double>(canonical_count(ks));
-      // (c) exact
+      // (c) the exact batch engine (ExactFrameEngine, all threads, its construction included),
+      // timed on the sample and scaled; the fan (ExactTransform) gives the reference values of
+      // every error column, and the frame engine's own difference to it goes to stderr.
       Method c;
       long base = reset_peak();
       auto t0 = Clock::now();
-      const auto ref = chihat::fourier_coefficients(exact, *frame, ks);
-      c.seconds = since(t0) * ((full + 1) / 2) / unique;
+      const chihat::ExactFrameEngine frame_engine(job.mesh, *frame, K);
+      const double build = since(t0);
+      t0 = Clock::now();
+      const auto via_frame = frame_engine.coefficients(ks);
+      c.seconds = build + since(t0) * ((full + 1) / 2) / static_cast<double>(ks.size());
       c.mb = peak_mb_since(base);
+      const auto ref = chihat::fourier_coefficients(exact, *frame, ks);
+      {
+        double worst = 0;
+        for (std::size_t i = 0; i < ks.size(); ++i) worst = std::max(worst, std::abs(via_frame[i] - ref[i]) / scale);
+        std::fprintf(stderr, "%s K = %d: (c) frame engine vs fan on %zu k: max |dF|/V = %.1e\n", job.name.c_str(), K,
+                     ks.size(), worst);
+      }
       // (a) paper
       Method a;
       const std::vector<Wavenumber> ks_a(ks.begin(), ks.begin() + std::min<std::size_t>(ks.size(), 60));
