@@ -3,7 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <random>
 
 #include "chihat/common/bands.hpp"
 #include "chihat/common/mesh_check.hpp"
@@ -72,6 +74,37 @@ TEST(ExactFrameEngine, HighBandsMatchTheFanOnEveryPath) {
       EXPECT_LT(worst / fan.volume(), 1e-13) << name << " band " << band;
     }
   }
+}
+
+// Blocks are runs of the engine's own triangle order: a mesh whose file order is spatially random
+// (a shuffled STL, say) gets the same accuracy as a coherent one.
+TEST(ExactFrameEngine, TriangleOrderDoesNotMatter) {
+  auto solid = load_solid(test::data_dir() / "reference" / "spot-6k.ply");
+  ASSERT_TRUE(solid) << solid.error().message;
+  TriangleMesh shuffled = solid->mesh;
+  std::mt19937_64 rng(3);
+  std::shuffle(shuffled.triangles.begin(), shuffled.triangles.end(), rng);
+  auto frame = ModelFrame::around(bounding_box(shuffled));
+  ASSERT_TRUE(frame);
+  const ExactTransform fan(shuffled);
+  const ExactFrameEngine in_order(solid->mesh, *frame, 64), engine(shuffled, *frame, 64);
+  const double l3 = frame->period() * frame->period() * frame->period();
+  std::vector<Wavenumber> ks;
+  for (int band : {2, 5, 40, 64}) {
+    const auto shell = band_wavenumbers(band);
+    for (std::size_t i = 0; i < shell.size(); i += std::max<std::size_t>(1, shell.size() / 40)) ks.push_back(shell[i]);
+  }
+  const auto expected = fourier_coefficients(fan, *frame, ks);
+  const auto got = engine.coefficients(ks), got_in_order = in_order.coefficients(ks);
+  double worst = 0, worst_in_order = 0;
+  for (std::size_t i = 0; i < ks.size(); ++i) {
+    worst = std::max(worst, std::abs(got[i] - expected[i]) * l3);
+    worst_in_order = std::max(worst_in_order, std::abs(got_in_order[i] - expected[i]) * l3);
+  }
+  std::printf("[ frame engine ] spot-6k shuffled: max |c - c_fan|·L³/V = %.2e (file order: %.2e)\n",
+              worst / fan.volume(), worst_in_order / fan.volume());
+  EXPECT_LT(worst / fan.volume(), 1e-14);
+  EXPECT_LT(worst / fan.volume(), 4 * worst_in_order / fan.volume() + 1e-15);
 }
 
 TEST(ExactFrameEngine, AxisAlignedBoxesAtEveryGridFrequency) {

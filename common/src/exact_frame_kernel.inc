@@ -93,9 +93,9 @@ __attribute__((always_inline)) inline Phase exp_minus_i(nvd x) { return exp_minu
 // exp(-ix) - 1.
 __attribute__((always_inline)) inline Phase expm1_minus_i(nvd x) { return exp_minus_i_impl<true>(x); }
 
-// Pack<N>: N vectors (N blocks) handled as one value, every operation N independent
-// instructions. Two blocks at a time give the out-of-order core two dependency chains to
-// interleave; one block's chain (~140 cycles from d to the accumulator) left it idle otherwise.
+// Pack<N>: N native vectors handled as one value, every operation N independent instructions
+// (a block is kSub of them; two series blocks at a time gave the out-of-order core two Clenshaw
+// chains to interleave: armadillo-86k band 32 4.8 -> 4.4 ns/pair).
 template <int N>
 struct Pack {
   nvd v[N];
