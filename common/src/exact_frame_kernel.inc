@@ -57,7 +57,7 @@ struct Phase {
 // cos r - 1 = -r²/2 + r⁴ C(r²) is summed without the 1), so that (exp(-ix) - 1)/x keeps its digits
 // for small x.
 template <bool kMinusOne>
-__attribute__((always_inline)) inline Phase exp_minus_i_impl(nvd x) {
+__attribute__((always_inline)) inline Phase exp_minus_i(nvd x) {
   constexpr double kTwoOverPi = 0.63661977236758134308;
   constexpr double kRound = 0x1.8p52;          // adding it rounds to an integer held in the low bits
   constexpr double kHalfPiHi = 0x1.921fb544p0;  // first 33 bits of π/2
@@ -89,9 +89,6 @@ __attribute__((always_inline)) inline Phase exp_minus_i_impl(nvd x) {
     return {re, im};
   }
 }
-__attribute__((always_inline)) inline Phase exp_minus_i(nvd x) { return exp_minus_i_impl<false>(x); }
-// exp(-ix) - 1.
-__attribute__((always_inline)) inline Phase expm1_minus_i(nvd x) { return exp_minus_i_impl<true>(x); }
 
 // Pack<N>: N native vectors handled as one value, every operation N independent instructions
 // (a block is kSub of them; two series blocks at a time gave the out-of-order core two Clenshaw
@@ -185,21 +182,12 @@ template <int N>
 struct PackPhase {
   Pack<N> re, im;
 };
-template <int N>
+// exp(-ix), or with kMinusOne exp(-ix) - 1, of every vector of a pack.
+template <bool kMinusOne, int N>
 __attribute__((always_inline)) inline PackPhase<N> pexp_minus_i(Pack<N> x) {
   PackPhase<N> r;
   for (int j = 0; j < N; ++j) {
-    const Phase p = exp_minus_i(x.v[j]);
-    r.re.v[j] = p.re;
-    r.im.v[j] = p.im;
-  }
-  return r;
-}
-template <int N>
-__attribute__((always_inline)) inline PackPhase<N> pexpm1_minus_i(Pack<N> x) {
-  PackPhase<N> r;
-  for (int j = 0; j < N; ++j) {
-    const Phase p = expm1_minus_i(x.v[j]);
+    const Phase p = exp_minus_i<kMinusOne>(x.v[j]);
     r.re.v[j] = p.re;
     r.im.v[j] = p.im;
   }
@@ -263,7 +251,7 @@ __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int orde
     const Pack<N> d12 = d2 - d1;
     const Mask<N> anchor_1 = (pabs(d12) < pabs(d1)) & (pabs(d12) < pabs(d2));
     const Pack<N> a = select(anchor_1, -d1, d1), b = select(anchor_1, d12, d2);
-    const PackPhase<N> ea = pexpm1_minus_i(a), eb = pexpm1_minus_i(b);
+    const PackPhase<N> ea = pexp_minus_i<true>(a), eb = pexp_minus_i<true>(b);
     // One reciprocal for 1/a, 1/b and 1/(b - a). A node that coincides with the anchor (|x| below
     // 1e-150, e.g. k orthogonal to an edge) has φ = -i, the limit, and 1 in the product.
     const Mask<N> a_zero = pabs(a) < 1e-150, b_zero = pabs(b) < 1e-150;
@@ -287,7 +275,7 @@ __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int orde
     }
   }
   // The anchor's phase: the reference's times exp(-i (offset + anchor)).
-  const PackPhase<N> o = pexp_minus_i(n.offset + anchor);
+  const PackPhase<N> o = pexp_minus_i<false>(n.offset + anchor);
   const Pack<N> p0r = n.ref_re * o.re - n.ref_im * o.im, p0i = n.ref_im * o.re + n.ref_re * o.im;
   const Pack<N> t_re = n.wn * (p0r * g_re - p0i * g_im), t_im = n.wn * (p0r * g_im + p0i * g_re);
   for (int j = 0; j < N; ++j) {
