@@ -140,7 +140,7 @@ class SpectrumEngine {
   static constexpr double kFrameBuildNsPerTriangle = 200;  // its construction
   static constexpr double kMinSpectrumSeconds = 0.02;    // below this exact work, never a spectrum
   // Measured on a quiet machine (cache_bench --fill, knight-1k / spot-6k / bob-11k, bands 0..8-32;
-  // docs/PERFORMANCE.md): the frame estimate is within 0.9-1.1x of real fills, the spectrum's
+  // docs/PERFORMANCE.md): the frame estimate is within 0.9-1.3x of real fills, the spectrum's
   // real/estimated time 1.1-1.3x, so a fill is chosen only when estimated_seconds·kFillMargin <
   // estimated_frame_seconds. (3.5 before the exact engine's rewrite, measured under load.)
   static constexpr double kFillMargin = 1.3;
