@@ -86,7 +86,7 @@ namespace detail {
 // the block's reference point b = c + grid·L/kReferenceGrid is the lattice point nearest to its
 // first triangle's v0 (c the frame centre, L the period).
 // alignas(64): without AVX the compiler aligns vd to 16 bytes only, but the AVX2 and AVX-512
-// kernels load it with aligned instructions.
+// kernels load the block with aligned instructions.
 struct alignas(64) TriangleBlock {
   vd e1x, e1y, e1z, e2x, e2y, e2z;
   vd nx, ny, nz;
@@ -111,6 +111,7 @@ struct FrequencyGroup {
   int count = 0;
   double kx[kGroup], ky[kGroup], kz[kGroup];  // integers as doubles
   int ikx[kGroup], iky[kGroup], ikz[kGroup];   // and as integers
+  double reach_per_length[kGroup];             // scale·|k|: |d| <= it times an edge length
   int order_all[kGroup], order_mixed[kGroup];  // Taylor orders for the current chunk
 };
 
@@ -295,16 +296,14 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
         const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
         group.kx[f] = k[0], group.ky[f] = k[1], group.kz[f] = k[2];
         group.ikx[f] = k[0], group.iky[f] = k[1], group.ikz[f] = k[2];
+        group.reach_per_length[f] = scale * std::sqrt(double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2]);
       }
-      alignas(64) vd acc_re[kGroup] = {};
-      alignas(64) vd acc_im[kGroup] = {};
+      double acc_re[kGroup] = {}, acc_im[kGroup] = {};
       for (std::size_t chunk = 0; chunk < block_count; chunk += kChunkBlocks) {
         const std::size_t count = std::min(kChunkBlocks, block_count - chunk);
         for (int f = 0; f < group.count; ++f) {
           // |d_j| <= scale·|k|·(longest edge), and <= the spread bound of the block's path.
-          const double k_norm = std::sqrt(group.kx[f] * group.kx[f] + group.ky[f] * group.ky[f] +
-                                          group.kz[f] * group.kz[f]);
-          const double reach = scale * k_norm * chunk_edge_[chunk / kChunkBlocks];
+          const double reach = group.reach_per_length[f] * chunk_edge_[chunk / kChunkBlocks];
           group.order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
           group.order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
         }
@@ -312,8 +311,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
                              acc_im);
       }
       for (int f = 0; f < group.count; ++f) {
-        double re = 0, im = 0;
-        for (int l = 0; l < kLanes; ++l) re += acc_re[f][l], im += acc_im[f][l];
+        const double re = acc_re[f], im = acc_im[f];
         const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
         // c_k = F(k/L)/L³ = -i·acc / (2π |k|² L²)   (w·N = (k·N)/L folded in).
         const double k2 = double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2];

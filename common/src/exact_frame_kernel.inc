@@ -353,10 +353,10 @@ __attribute__((always_inline)) inline void add_one(const Nodes<kSub>& n, Path pa
   }
 }
 
-// Adds the group's terms over `block_count` blocks to acc_re/acc_im[f] (8 lanes each; only the
-// lane sum matters).
+// Adds the group's terms over `block_count` blocks to acc_re/acc_im[f].
 void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, const double* roots_re,
-                const double* roots_im, double scale, const FrequencyGroup& group, vd* acc_re, vd* acc_im) {
+                const double* roots_im, double scale, const FrequencyGroup& group, double* acc_re,
+                double* acc_im) {
   nvd sum_re[kGroup] = {}, sum_im[kGroup] = {};
   std::size_t b = 0;
   // Two blocks at a time where both take the series (with 16 SSE registers a pair spills: one
@@ -383,11 +383,6 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
     }
   }
   for (int f = 0; f < group.count; ++f) {
-    double re[kLanes], im[kLanes];
-    __builtin_memcpy(re, &acc_re[f], sizeof re);
-    __builtin_memcpy(im, &acc_im[f], sizeof im);
-    for (int l = 0; l < kNative; ++l) re[l] += sum_re[f][l], im[l] += sum_im[f][l];
-    __builtin_memcpy(&acc_re[f], re, sizeof re);
-    __builtin_memcpy(&acc_im[f], im, sizeof im);
+    for (int l = 0; l < kNative; ++l) acc_re[f] += sum_re[f][l], acc_im[f] += sum_im[f][l];
   }
 }
