@@ -106,6 +106,8 @@ constexpr int kReferenceGrid = 1024;
 constexpr int kGroup = 8;
 // Blocks per pass, sharing one Taylor-order bound.
 constexpr std::size_t kChunkBlocks = 256;
+// Frequency groups done on a chunk while it is in cache (see coefficients()).
+constexpr std::size_t kGroupsPerTask = 4;
 
 struct FrequencyGroup {
   int count = 0;
@@ -287,40 +289,60 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
   const double scale = 2 * std::numbers::pi / period;
   const std::size_t groups = (surface_slots.size() + kGroup - 1) / kGroup;
   const std::size_t block_count = blocks_.size();
+  // A task takes up to kGroupsPerTask groups and walks the blocks once, chunk by chunk, doing every
+  // one of its groups on a chunk while the chunk is in L2: one pass over the blocks per group
+  // streamed the whole block array (28 MB for igea-269k) from L3 for every 8 frequencies, and
+  // other tenants' traffic there made its time vary by +-20 %. Fewer groups per task where that
+  // would leave a thread without work.
+  const unsigned workers = options.threads > 0 ? static_cast<unsigned>(options.threads)
+                                               : static_cast<unsigned>(tbb::this_task_arena::max_concurrency());
+  const std::size_t per_task =
+      std::clamp<std::size_t>(groups / (2 * std::max(1u, workers)), 1, kGroupsPerTask);
+  const std::size_t tasks = (groups + per_task - 1) / per_task;
   auto body = [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t g = r.begin(); g != r.end(); ++g) {
-      FrequencyGroup group;
-      const std::size_t first = g * kGroup;
-      group.count = static_cast<int>(std::min<std::size_t>(kGroup, surface_slots.size() - first));
-      for (int f = 0; f < group.count; ++f) {
-        const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
-        group.kx[f] = k[0], group.ky[f] = k[1], group.kz[f] = k[2];
-        group.ikx[f] = k[0], group.iky[f] = k[1], group.ikz[f] = k[2];
-        group.reach_per_length[f] = scale * std::sqrt(double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2]);
+    for (std::size_t task = r.begin(); task != r.end(); ++task) {
+      const std::size_t first_group = task * per_task;
+      const std::size_t group_count = std::min(per_task, groups - first_group);
+      FrequencyGroup group[kGroupsPerTask];
+      double acc_re[kGroupsPerTask][kGroup] = {}, acc_im[kGroupsPerTask][kGroup] = {};
+      for (std::size_t g = 0; g < group_count; ++g) {
+        const std::size_t first = (first_group + g) * kGroup;
+        group[g].count = static_cast<int>(std::min<std::size_t>(kGroup, surface_slots.size() - first));
+        for (int f = 0; f < group[g].count; ++f) {
+          const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
+          group[g].kx[f] = k[0], group[g].ky[f] = k[1], group[g].kz[f] = k[2];
+          group[g].ikx[f] = k[0], group[g].iky[f] = k[1], group[g].ikz[f] = k[2];
+          group[g].reach_per_length[f] =
+              scale * std::sqrt(double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2]);
+        }
       }
-      double acc_re[kGroup] = {}, acc_im[kGroup] = {};
       for (std::size_t chunk = 0; chunk < block_count; chunk += kChunkBlocks) {
         const std::size_t count = std::min(kChunkBlocks, block_count - chunk);
-        for (int f = 0; f < group.count; ++f) {
-          // |d_j| <= scale·|k|·(longest edge), and <= the spread bound of the block's path.
-          const double reach = group.reach_per_length[f] * chunk_edge_[chunk / kChunkBlocks];
-          group.order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
-          group.order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
+        for (std::size_t g = 0; g < group_count; ++g) {
+          for (int f = 0; f < group[g].count; ++f) {
+            // |d_j| <= scale·|k|·(longest edge), and <= the spread bound of the block's path.
+            const double reach = group[g].reach_per_length[f] * chunk_edge_[chunk / kChunkBlocks];
+            group[g].order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
+            group[g].order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
+          }
+          kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), scale, group[g],
+                               acc_re[g], acc_im[g]);
         }
-        kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), scale, group, acc_re,
-                             acc_im);
       }
-      for (int f = 0; f < group.count; ++f) {
-        const double re = acc_re[f], im = acc_im[f];
-        const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
-        // c_k = F(k/L)/L³ = -i·acc / (2π |k|² L²)   (w·N = (k·N)/L folded in).
-        const double k2 = double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2];
-        const double factor = 1.0 / (2 * std::numbers::pi * k2 * period * period);
-        out[surface_slots[first + static_cast<std::size_t>(f)]] = {im * factor, -re * factor};
+      for (std::size_t g = 0; g < group_count; ++g) {
+        const std::size_t first = (first_group + g) * kGroup;
+        for (int f = 0; f < group[g].count; ++f) {
+          const double re = acc_re[g][f], im = acc_im[g][f];
+          const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
+          // c_k = F(k/L)/L³ = -i·acc / (2π |k|² L²)   (w·N = (k·N)/L folded in).
+          const double k2 = double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2];
+          const double factor = 1.0 / (2 * std::numbers::pi * k2 * period * period);
+          out[surface_slots[first + static_cast<std::size_t>(f)]] = {im * factor, -re * factor};
+        }
       }
     }
   };
-  const tbb::blocked_range<std::size_t> range(0, groups, 1);
+  const tbb::blocked_range<std::size_t> range(0, tasks, 1);
   if (options.threads == 1) {
     body(range);
   } else if (options.threads > 1) {

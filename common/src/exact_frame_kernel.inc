@@ -12,25 +12,47 @@ using nvl = long __attribute__((vector_size(kNative * sizeof(long))));
 
 __attribute__((always_inline)) inline nvd splat(double v) { return nvd{} + v; }
 __attribute__((always_inline)) inline nvd vabs(nvd a) { return (nvd)((nvl)a & 0x7fffffffffffffff); }
-__attribute__((always_inline)) inline nvd vmin(nvd a, nvd b) { return a < b ? a : b; }
-__attribute__((always_inline)) inline nvd vmax(nvd a, nvd b) { return a > b ? a : b; }
-// Whether every lane is <= t, or > t: a mask test (GCC 12 turns the plain loop into a chain of
-// scalar compares).
-__attribute__((always_inline)) inline bool all_lanes(nvl m) {
+// min/max as single instructions: written as `a < b ? a : b`, GCC 12 turns max(0, x) into a
+// compare and a masked move.
+__attribute__((always_inline)) inline nvd vmin(nvd a, nvd b) {
 #if defined(CHIHAT_KERNEL_AVX512)
-  return _mm512_movepi64_mask((__m512i)m) == 0xff;
+  return (nvd)_mm512_maskz_min_pd(0xff, (__m512d)a, (__m512d)b);  // maskz: see reciprocal()
 #elif CHIHAT_KERNEL_LANES == 4
-  return _mm256_movemask_pd((__m256d)m) == 0xf;
+  return (nvd)_mm256_min_pd((__m256d)a, (__m256d)b);
+#else
+  return a < b ? a : b;
+#endif
+}
+__attribute__((always_inline)) inline nvd vmax(nvd a, nvd b) {
+#if defined(CHIHAT_KERNEL_AVX512)
+  return (nvd)_mm512_maskz_max_pd(0xff, (__m512d)a, (__m512d)b);
+#elif CHIHAT_KERNEL_LANES == 4
+  return (nvd)_mm256_max_pd((__m256d)a, (__m256d)b);
+#else
+  return a > b ? a : b;
+#endif
+}
+// Whether every lane is <= t, or > t: one compare into a mask register where the ISA has them
+// (GCC 12 turns a vector comparison into a vector of all-ones, then back into a mask; the plain
+// loop, into a chain of scalar compares).
+template <int kPredicate>
+__attribute__((always_inline)) inline bool all_compare(nvd a, double t) {
+#if defined(CHIHAT_KERNEL_AVX512)
+  return _mm512_cmp_pd_mask((__m512d)a, (__m512d)splat(t), kPredicate) == 0xff;
+#elif CHIHAT_KERNEL_LANES == 4
+  return _mm256_movemask_pd(_mm256_cmp_pd((__m256d)a, (__m256d)splat(t), kPredicate)) == 0xf;
 #elif CHIHAT_KERNEL_LANES == 2 && defined(__SSE2__)
-  return _mm_movemask_pd((__m128d)m) == 0x3;
+  const __m128d m = kPredicate == _CMP_LE_OQ ? _mm_cmple_pd((__m128d)a, (__m128d)splat(t))
+                                             : _mm_cmpgt_pd((__m128d)a, (__m128d)splat(t));
+  return _mm_movemask_pd(m) == 0x3;
 #else
   bool all = true;
-  for (int l = 0; l < kNative; ++l) all &= m[l] != 0;
+  for (int l = 0; l < kNative; ++l) all &= kPredicate == _CMP_LE_OQ ? a[l] <= t : a[l] > t;
   return all;
 #endif
 }
-__attribute__((always_inline)) inline bool all_at_most(nvd a, double t) { return all_lanes(a <= t); }
-__attribute__((always_inline)) inline bool all_above(nvd a, double t) { return all_lanes(a > t); }
+__attribute__((always_inline)) inline bool all_at_most(nvd a, double t) { return all_compare<_CMP_LE_OQ>(a, t); }
+__attribute__((always_inline)) inline bool all_above(nvd a, double t) { return all_compare<_CMP_GT_OQ>(a, t); }
 
 // 1/x to ~1 ulp. With AVX-512 a 14-bit estimate and two Newton steps (error squared each time),
 // 5 instructions where a division occupies the divider for 16 cycles (~32 FMA slots).
@@ -234,8 +256,8 @@ __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int orde
     const Pack<N> alpha = a * a + b * b, beta = product * product;
     Pack<N> even1 = zero, even2 = zero, odd1 = zero, odd2 = zero;
     for (int j = order / 2; j >= 0; --j) {  // every m <= order
-      const Pack<N> even0 = kTaylor.even[j] + alpha * even1 - beta * even2;
-      const Pack<N> odd0 = kTaylor.odd[j] + alpha * odd1 - beta * odd2;
+      const Pack<N> even0 = alpha * even1 + (kTaylor.even[j] - beta * even2);
+      const Pack<N> odd0 = alpha * odd1 + (kTaylor.odd[j] - beta * odd2);
       even2 = even1, even1 = even0;
       odd2 = odd1, odd1 = odd0;
     }
@@ -366,7 +388,9 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
   constexpr bool kPairs = kNative >= 4;
   for (; kPairs && b + 2 <= block_count; b += 2) {
     for (int f = 0; f < group.count; ++f) {
-      const auto n = block_nodes<2>(blocks + b, roots_re, roots_im, group, f, scale);
+      const detail::TriangleBlock* pair = blocks + b;
+      asm("" : "+r"(pair));
+      const auto n = block_nodes<2>(pair, roots_re, roots_im, group, f, scale);
       const Path first = block_path(n, 0), second = block_path(n, 1);
       if (first == second && first == Path::kSeries) {
         add_terms<Path::kSeries, 2 * kSub>(n, group.order_all[f], sum_re[f], sum_im[f]);
@@ -378,7 +402,9 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
   }
   for (; b < block_count; ++b) {
     for (int f = 0; f < group.count; ++f) {
-      const auto n = block_nodes<1>(blocks + b, roots_re, roots_im, group, f, scale);
+      const detail::TriangleBlock* one = blocks + b;
+      asm("" : "+r"(one));
+      const auto n = block_nodes<1>(one, roots_re, roots_im, group, f, scale);
       add_one(n, block_path(n, 0), group.order_all[f], group.order_mixed[f], sum_re[f], sum_im[f]);
     }
   }
