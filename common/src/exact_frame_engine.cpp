@@ -112,6 +112,7 @@ constexpr std::size_t kGroupsPerTask = 4;
 struct FrequencyGroup {
   int count = 0;
   double kx[kGroup], ky[kGroup], kz[kGroup];  // integers as doubles
+  double ax[kGroup], ay[kGroup], az[kGroup];  // scale·k: angle per unit length (2π/L per step)
   int ikx[kGroup], iky[kGroup], ikz[kGroup];   // and as integers
   double reach_per_length[kGroup];             // scale·|k|: |d| <= it times an edge length
   int order_all[kGroup], order_mixed[kGroup];  // Taylor orders for the current chunk
@@ -311,6 +312,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
         for (int f = 0; f < group[g].count; ++f) {
           const Wavenumber& k = ks[surface_slots[first + static_cast<std::size_t>(f)]];
           group[g].kx[f] = k[0], group[g].ky[f] = k[1], group[g].kz[f] = k[2];
+          group[g].ax[f] = scale * k[0], group[g].ay[f] = scale * k[1], group[g].az[f] = scale * k[2];
           group[g].ikx[f] = k[0], group[g].iky[f] = k[1], group[g].ikz[f] = k[2];
           group[g].reach_per_length[f] =
               scale * std::sqrt(double(k[0]) * k[0] + double(k[1]) * k[1] + double(k[2]) * k[2]);
@@ -325,7 +327,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
             group[g].order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
             group[g].order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
           }
-          kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), scale, group[g],
+          kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), group[g],
                                acc_re[g], acc_im[g]);
         }
       }

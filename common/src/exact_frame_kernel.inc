@@ -10,6 +10,7 @@ constexpr int kSub = kLanes / kNative;
 using nvd = double __attribute__((vector_size(kNative * sizeof(double))));
 using nvl = long __attribute__((vector_size(kNative * sizeof(long))));
 
+// A broadcast (from memory where v is a load; `nvd{} + v` is an addition, since 0 + -0 = +0).
 __attribute__((always_inline)) inline nvd splat(double v) { return nvd{} + v; }
 __attribute__((always_inline)) inline nvd vabs(nvd a) { return (nvd)((nvl)a & 0x7fffffffffffffff); }
 // min/max as single instructions: written as `a < b ? a : b`, GCC 12 turns max(0, x) into a
@@ -66,22 +67,70 @@ __attribute__((always_inline)) inline nvd reciprocal(nvd x) {
 #endif
 }
 
-// exp(-ix) = cos x - i sin x for |x| < 2^20, within ~1 ulp: x = nπ/2 + r with π/2 split into 33
-// exact bits and a tail (n·hi is exact, so r carries no cancellation error), |r| <= π/4, then
-// sin r = r + r³ S(r²) and cos r = 1 - r²/2 + r⁴ C(r²) with S, C of degree 5: Chebyshev fits on
-// [0, (π/4)²] made for this code (mpmath.chebyfit, 40 digits; scripts/exact_kernel_fits.py), whose
-// error is below 1e-17 absolute. Written here rather than called per lane from libm because it
-// is 8 lanes at once in ~25 vector instructions.
+// exp(-ix) = cos x - i sin x for |x| < 2^20, within ~1 ulp, in ~22 vector instructions (AVX-512)
+// or ~30: written here rather than called per lane from libm because it is 8 lanes at once.
+// x = n·h + r with h = π/8 (AVX-512) or π/2, split into 33 exact bits and a tail (n·hi is exact, so
+// r carries no cancellation error), |r| <= h/2; sin r = r + r³ S(r²) and cos r = 1 - r²/2 + r⁴ C(r²)
+// with Chebyshev fits on [0, (h/2)²] made for this code (mpmath.chebyfit, 40 digits;
+// scripts/exact_kernel_fits.py), whose error is below 1e-17 absolute: S and C of degree 3 for
+// h = π/8, 5 for π/2. Then exp(-ix) = exp(-inh)·exp(-ir): for h = π/8 from a 16-entry table
+// (two vpermi2pd, where the quadrant form takes two blends, two shifts, two sign flips and a test),
+// for π/2 by swapping and negating cos r and sin r.
 struct Phase {
   nvd re, im;
 };
-// kMinusOne: the real part less one, exact to rounding also where it is tiny (quadrant 0, where
+constexpr double kRound = 0x1.8p52;  // adding it rounds to an integer held in the low bits
+#if defined(CHIHAT_KERNEL_AVX512)
+// cos(nπ/8), -sin(nπ/8) and cos(nπ/8) - 1 for n = 0..15 (correctly rounded; mpmath).
+struct alignas(64) EighthTurns {
+  double cos[16], minus_sin[16], cos_minus_1[16];
+};
+constexpr EighthTurns kEighthTurns = {
+    {0x1p+0, 0x1.d906bcf328d46p-1, 0x1.6a09e667f3bcdp-1, 0x1.87de2a6aea963p-2, 0.0, -0x1.87de2a6aea963p-2,
+     -0x1.6a09e667f3bcdp-1, -0x1.d906bcf328d46p-1, -0x1p+0, -0x1.d906bcf328d46p-1, -0x1.6a09e667f3bcdp-1,
+     -0x1.87de2a6aea963p-2, 0.0, 0x1.87de2a6aea963p-2, 0x1.6a09e667f3bcdp-1, 0x1.d906bcf328d46p-1},
+    {0.0, -0x1.87de2a6aea963p-2, -0x1.6a09e667f3bcdp-1, -0x1.d906bcf328d46p-1, -0x1p+0, -0x1.d906bcf328d46p-1,
+     -0x1.6a09e667f3bcdp-1, -0x1.87de2a6aea963p-2, 0.0, 0x1.87de2a6aea963p-2, 0x1.6a09e667f3bcdp-1,
+     0x1.d906bcf328d46p-1, 0x1p+0, 0x1.d906bcf328d46p-1, 0x1.6a09e667f3bcdp-1, 0x1.87de2a6aea963p-2},
+    {0.0, -0x1.37ca1866b95cfp-4, -0x1.2bec333018867p-2, -0x1.3c10eaca8ab4fp-1, -0x1p+0, -0x1.61f78a9abaa59p+0,
+     -0x1.b504f333f9de6p+0, -0x1.ec835e79946a3p+0, -0x1p+1, -0x1.ec835e79946a3p+0, -0x1.b504f333f9de6p+0,
+     -0x1.61f78a9abaa59p+0, -0x1p+0, -0x1.3c10eaca8ab4fp-1, -0x1.2bec333018867p-2, -0x1.37ca1866b95cfp-4}};
+// table[n mod 16] per lane: vpermi2pd reads the index's low 4 bits, so n needs no masking.
+__attribute__((always_inline)) inline nvd eighth_turn(const double (&table)[16], nvl n) {
+  return (nvd)_mm512_permutex2var_pd(_mm512_load_pd(table), (__m512i)n, _mm512_load_pd(table + 8));
+}
+#endif
+// kMinusOne: the real part less one, exact to rounding also where it is tiny (n = 0, where
 // cos r - 1 = -r²/2 + r⁴ C(r²) is summed without the 1), so that (exp(-ix) - 1)/x keeps its digits
 // for small x.
 template <bool kMinusOne>
 __attribute__((always_inline)) inline Phase exp_minus_i(nvd x) {
+#if defined(CHIHAT_KERNEL_AVX512)
+  constexpr double kEightOverPi = 0x1.45f306dc9c883p+1;
+  constexpr double kEighthPiHi = 0x1.921fb544p-2;  // first 33 bits of π/8
+  constexpr double kEighthPiLo = 0x1.0b4611a626331p-36;
+  const nvd t = x * kEightOverPi + kRound;
+  const nvd n = t - kRound;
+  const nvl eighth = (nvl)t;  // n mod 2^51 in the low mantissa bits
+  const nvd r = (x - n * kEighthPiHi) - n * kEighthPiLo;
+  const nvd z = r * r;
+  constexpr double s0 = -0x1.5555555555546p-3, s1 = 0x1.11111110de911p-7, s2 = -0x1.a019fb3ad7c7dp-13,
+                   s3 = 0x1.719bdf37204f0p-19;
+  constexpr double c0 = 0x1.5555555555550p-5, c1 = -0x1.6c16c16bf5162p-10, c2 = 0x1.a019fd5c86c35p-16,
+                   c3 = -0x1.27b8be2bedb29p-22;
+  const nvd sin_r = r + (r * z) * (s0 + z * (s1 + z * (s2 + z * s3)));
+  const nvd cos_r_minus_1 = (z * z) * (c0 + z * (c1 + z * (c2 + z * c3))) - 0.5 * z;
+  // (c + i·ms)(cos r - i sin r) with c = cos nh, ms = -sin nh, cos r = 1 + (cos r - 1).
+  const nvd c = eighth_turn(kEighthTurns.cos, eighth), ms = eighth_turn(kEighthTurns.minus_sin, eighth);
+  const nvd im = (ms + ms * cos_r_minus_1) - c * sin_r;
+  if constexpr (kMinusOne) {
+    const nvd c_minus_1 = eighth_turn(kEighthTurns.cos_minus_1, eighth);
+    return {(c_minus_1 + c * cos_r_minus_1) + ms * sin_r, im};
+  } else {
+    return {(c + c * cos_r_minus_1) + ms * sin_r, im};
+  }
+#else
   constexpr double kTwoOverPi = 0.63661977236758134308;
-  constexpr double kRound = 0x1.8p52;          // adding it rounds to an integer held in the low bits
   constexpr double kHalfPiHi = 0x1.921fb544p0;  // first 33 bits of π/2
   constexpr double kHalfPiLo = 0x1.0b4611a626331p-34;
   const nvd t = x * kTwoOverPi + kRound;
@@ -110,6 +159,7 @@ __attribute__((always_inline)) inline Phase exp_minus_i(nvd x) {
   } else {
     return {re, im};
   }
+#endif
 }
 
 // Pack<N>: N native vectors handled as one value, every operation N independent instructions
@@ -274,16 +324,17 @@ __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int orde
     const Mask<N> anchor_1 = (pabs(d12) < pabs(d1)) & (pabs(d12) < pabs(d2));
     const Pack<N> a = select(anchor_1, -d1, d1), b = select(anchor_1, d12, d2);
     const PackPhase<N> ea = pexp_minus_i<true>(a), eb = pexp_minus_i<true>(b);
-    // One reciprocal for 1/a, 1/b and 1/(b - a). A node that coincides with the anchor (|x| below
-    // 1e-150, e.g. k orthogonal to an edge) has φ = -i, the limit, and 1 in the product.
+    // g = (b·A - a·B)/(a·b·(a - b))... written as (a·B - b·A)/(a·b·(b - a)) with A = exp(-ia) - 1 and
+    // B = exp(-ib) - 1: one reciprocal and no 1/a, 1/b (the cancellation in the numerator is
+    // that of φ(b) - φ(a), no worse). A node that coincides with the anchor (|x| below 1e-150,
+    // e.g. k orthogonal to an edge) takes its limit: a -> 1 and A -> -i in the numerator and in
+    // the product a·b give (B + ib)/b², and the same with a and b swapped.
     const Mask<N> a_zero = pabs(a) < 1e-150, b_zero = pabs(b) < 1e-150;
-    const Pack<N> sa = select(a_zero, one, a), sb = select(b_zero, one, b), gap = b - a;
-    const Pack<N> ab = sa * sb;
-    const Pack<N> inverse = preciprocal(ab * gap);
-    const Pack<N> inv_a = (sb * gap) * inverse, inv_b = (sa * gap) * inverse, inv_gap = ab * inverse;
-    const Pack<N> phi_a_re = select(a_zero, zero, ea.re * inv_a), phi_a_im = select(a_zero, -one, ea.im * inv_a);
-    const Pack<N> phi_b_re = select(b_zero, zero, eb.re * inv_b), phi_b_im = select(b_zero, -one, eb.im * inv_b);
-    const Pack<N> rr = (phi_b_re - phi_a_re) * inv_gap, ri = (phi_b_im - phi_a_im) * inv_gap;
+    const Pack<N> sa = select(a_zero, one, a), sb = select(b_zero, one, b);
+    const Pack<N> A_re = select(a_zero, zero, ea.re), A_im = select(a_zero, -one, ea.im);
+    const Pack<N> B_re = select(b_zero, zero, eb.re), B_im = select(b_zero, -one, eb.im);
+    const Pack<N> inverse = preciprocal((sa * sb) * (b - a));
+    const Pack<N> rr = (sa * B_re - sb * A_re) * inverse, ri = (sa * B_im - sb * A_im) * inverse;
     const Pack<N> rec_anchor = select(anchor_1, d1, zero);
     if constexpr (P == Path::kMixed) {
       const Mask<N> series_lane = hi - lo <= kMixedSplit;
@@ -313,14 +364,14 @@ __attribute__((always_inline)) inline nvd part(const vd& v, int s) {
   return p;
 }
 
-// The nodes of blocks blk[0..B-1] for wavenumber f of the group (angles scale·k per unit length),
+// The nodes of blocks blk[0..B-1] for wavenumber f of the group (angles group.a·x),
 // block j in the native vectors j·kSub..
 template <int B>
 __attribute__((always_inline)) inline Nodes<B * kSub> block_nodes(const detail::TriangleBlock* blk,
                                                                   const double* roots_re, const double* roots_im,
-                                                                  const FrequencyGroup& group, int f, double scale) {
+                                                                  const FrequencyGroup& group, int f) {
   const double kx = group.kx[f], ky = group.ky[f], kz = group.kz[f];
-  const double ax = scale * kx, ay = scale * ky, az = scale * kz;
+  const double ax = group.ax[f], ay = group.ay[f], az = group.az[f];
   Nodes<B * kSub> n;
   for (int j = 0; j < B; ++j) {
     const detail::TriangleBlock& b = blk[j];
@@ -377,7 +428,7 @@ __attribute__((always_inline)) inline void add_one(const Nodes<kSub>& n, Path pa
 
 // Adds the group's terms over `block_count` blocks to acc_re/acc_im[f].
 void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, const double* roots_re,
-                const double* roots_im, double scale, const FrequencyGroup& group, double* acc_re,
+                const double* roots_im, const FrequencyGroup& group, double* acc_re,
                 double* acc_im) {
   nvd sum_re[kGroup] = {}, sum_im[kGroup] = {};
   std::size_t b = 0;
@@ -390,7 +441,7 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
     for (int f = 0; f < group.count; ++f) {
       const detail::TriangleBlock* pair = blocks + b;
       asm("" : "+r"(pair));
-      const auto n = block_nodes<2>(pair, roots_re, roots_im, group, f, scale);
+      const auto n = block_nodes<2>(pair, roots_re, roots_im, group, f);
       const Path first = block_path(n, 0), second = block_path(n, 1);
       if (first == second && first == Path::kSeries) {
         add_terms<Path::kSeries, 2 * kSub>(n, group.order_all[f], sum_re[f], sum_im[f]);
@@ -404,7 +455,7 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
     for (int f = 0; f < group.count; ++f) {
       const detail::TriangleBlock* one = blocks + b;
       asm("" : "+r"(one));
-      const auto n = block_nodes<1>(one, roots_re, roots_im, group, f, scale);
+      const auto n = block_nodes<1>(one, roots_re, roots_im, group, f);
       add_one(n, block_path(n, 0), group.order_all[f], group.order_mixed[f], sum_re[f], sum_im[f]);
     }
   }
