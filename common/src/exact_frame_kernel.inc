@@ -55,17 +55,10 @@ __attribute__((always_inline)) inline bool all_compare(nvd a, double t) {
 __attribute__((always_inline)) inline bool all_at_most(nvd a, double t) { return all_compare<_CMP_LE_OQ>(a, t); }
 __attribute__((always_inline)) inline bool all_above(nvd a, double t) { return all_compare<_CMP_GT_OQ>(a, t); }
 
-// 1/x to ~1 ulp. With AVX-512 a 14-bit estimate and two Newton steps (error squared each time),
-// 5 instructions where a division occupies the divider for 16 cycles (~32 FMA slots).
-__attribute__((always_inline)) inline nvd reciprocal(nvd x) {
-#ifdef CHIHAT_KERNEL_AVX512
-  nvd y = (nvd)_mm512_maskz_rcp14_pd(0xff, (__m512d)x);  // maskz: the plain form trips -Wmaybe-uninitialized
-  y = y + y * (1.0 - x * y);
-  return y + y * (1.0 - x * y);
-#else
-  return 1.0 / x;
-#endif
-}
+// 1/x. A division (vdivpd: 1-3 uops on the vector ports; the divider's 16-cycle throughput is
+// far below one per block) measured the same as a 14-bit estimate with two Newton steps, and is
+// correctly rounded.
+__attribute__((always_inline)) inline nvd reciprocal(nvd x) { return 1.0 / x; }
 
 // exp(-ix) = cos x - i sin x for |x| < 2^20, within ~1 ulp, in ~22 vector instructions (AVX-512)
 // or ~30: written here rather than called per lane from libm because it is 8 lanes at once.
