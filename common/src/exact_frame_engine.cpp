@@ -30,15 +30,21 @@ using vd = double __attribute__((vector_size(kLanes * sizeof(double))));  // a b
 // of the nodes is small and as a divided difference of φ(x) = (exp(-ix) - 1)/x where it is not
 // (docs/exact-engine.md has the error analysis). A block of 8 triangles takes one path for all
 // its lanes whenever it can, since lanes that disagree make it pay for both:
-//   - every spread <= kTaylorAllBelow: the series for all (|d| <= 3, order <= 30);
+//   - every spread <= kTaylorAllBelow: the series for all (|d| <= 3, order <= 26);
 //   - every spread > kRecurrenceAllAbove: the divided difference for all (its divisor is then
-//     >= 1/4, so rounding is amplified at most ~8x);
+//     >= 1/8, so rounding is amplified at most ~16x: ~4e-15 relative per term);
 //   - otherwise the series where spread <= kMixedSplit and the divided difference above.
 // Measured on bob-11k, armadillo-86k and igea-269k at bands 16-64 (random shell wavenumbers):
-// with one split at 1 rad 26-92 % of the blocks needed both paths; with these, 0-25 %.
+// with one split at 1 rad 26-92 % of the blocks needed both paths; with 0.5/1.0 for the two
+// lower points 0-25 %, with 0.25/0.25 0-5 % (rocker-arm-20k band 32 3.43 -> 3.19 ns/pair,
+// armadillo-86k band 64 3.38 -> 3.23; the difference to the fan unchanged).
 constexpr double kTaylorAllBelow = 3.0;
-constexpr double kRecurrenceAllAbove = 0.5;
-constexpr double kMixedSplit = 1.0;
+constexpr double kRecurrenceAllAbove = 0.25;
+constexpr double kMixedSplit = 0.25;
+// The least |angle| a divided-difference node takes relative to its anchor (see add_terms): small
+// enough to change nothing (g moves by ~kNodeFloor relative), large enough that its square's
+// square is a normal double.
+constexpr double kNodeFloor = 1e-60;
 constexpr int kMaxOrder = 34;
 
 constexpr double factorial(int n) {
@@ -47,18 +53,20 @@ constexpr double factorial(int n) {
   return f;
 }
 
-// Taylor order by reach, in steps of 1/16 rad: the smallest M with r^{M+1}/(M+1)! < 2^-56 for
-// every r <= (i+1)/16, i = 0..48 (so r <= 3 + 1/16).
+// Taylor order by reach, in steps of 1/16 rad: the smallest M with r^{M+1}/(M+3)! < 2^-56 for
+// every r <= (i+1)/16, i = 0..48 (so r <= 3 + 1/16). That bounds the first term left out: about
+// the middle node |h_m(a, b)| <= s^m <= r^m, and its coefficient is 1/(m+2)!. (The bound was
+// r^{M+1}/(M+1)!, ~1000x tighter than needed at 3 rad: order 29 instead of 26.)
 struct OrderTable {
   int order[49] = {};
   constexpr OrderTable() {
     for (int i = 0; i < 49; ++i) {
       const double r = (i + 1) / 16.0;
       int m = 0;
-      double term = r;  // r^{m+1}/(m+1)!
+      double term = r / 6;  // r^{m+1}/(m+3)!
       while (term >= 0x1p-56 && m < kMaxOrder) {
         ++m;
-        term *= r / (m + 1);
+        term *= r / (m + 3);
       }
       order[i] = m;
     }

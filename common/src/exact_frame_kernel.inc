@@ -33,6 +33,14 @@ __attribute__((always_inline)) inline nvd vmax(nvd a, nvd b) {
   return a > b ? a : b;
 #endif
 }
+// x, or ±t (x's sign) where |x| < t: one vrangepd (AVX-512DQ), else max, and, or.
+__attribute__((always_inline)) inline nvd magnitude_at_least(nvd x, double t) {
+#if defined(CHIHAT_KERNEL_AVX512)
+  return (nvd)_mm512_maskz_range_pd(0xff, (__m512d)x, (__m512d)splat(t), 0x3);  // |max|, sign of x
+#else
+  return (nvd)((nvl)vmax(vabs(x), splat(t)) | ((nvl)x & static_cast<long>(0x8000000000000000UL)));
+#endif
+}
 // Whether every lane is <= t, or > t: one compare into a mask register where the ISA has them
 // (GCC 12 turns a vector comparison into a vector of all-ones, then back into a mask; the plain
 // loop, into a chain of scalar compares).
@@ -239,6 +247,11 @@ __attribute__((always_inline)) inline Pack<N> pabs(Pack<N> a) {
   return a;
 }
 template <int N>
+__attribute__((always_inline)) inline Pack<N> pmagnitude_at_least(Pack<N> a, double t) {
+  for (int j = 0; j < N; ++j) a.v[j] = magnitude_at_least(a.v[j], t);
+  return a;
+}
+template <int N>
 __attribute__((always_inline)) inline Pack<N> preciprocal(Pack<N> a) {
   for (int j = 0; j < N; ++j) a.v[j] = reciprocal(a.v[j]);
   return a;
@@ -273,7 +286,7 @@ struct Nodes {
 // into one vector). `order` is the Taylor order of the series lanes.
 template <Path P, int N>
 __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int order, nvd& acc_re, nvd& acc_im) {
-  const Pack<N> zero = splat_pack<N>(0.0), one = splat_pack<N>(1.0);
+  const Pack<N> zero = splat_pack<N>(0.0);
   const Pack<N>& d1 = n.d1;
   const Pack<N>& d2 = n.d2;
   Pack<N> g_re = zero, g_im = zero;  // g[0, d1, d2] without the anchor node's phase
@@ -315,19 +328,18 @@ __attribute__((always_inline)) inline void add_terms(const Nodes<N>& n, int orde
     // relative precision for any x (expm1 form), so rounding is amplified at most ~2/(b - a).
     const Pack<N> d12 = d2 - d1;
     const Mask<N> anchor_1 = (pabs(d12) < pabs(d1)) & (pabs(d12) < pabs(d2));
-    const Pack<N> a = select(anchor_1, -d1, d1), b = select(anchor_1, d12, d2);
-    const PackPhase<N> ea = pexp_minus_i<true>(a), eb = pexp_minus_i<true>(b);
+    // A node that (nearly) coincides with the anchor, e.g. k orthogonal to an edge, is moved to
+    // ±kNodeFloor: g changes by ~1e-60 relative, where a node at 0 would make 0/0 below, and
+    // nothing underflows (r², r³, r⁴ stay normal). Two vrangepd where the guards were ten
+    // blends, compares and abs.
+    const Pack<N> a = pmagnitude_at_least(select(anchor_1, -d1, d1), kNodeFloor);
+    const Pack<N> b = pmagnitude_at_least(select(anchor_1, d12, d2), kNodeFloor);
+    const PackPhase<N> A = pexp_minus_i<true>(a), B = pexp_minus_i<true>(b);
     // g = (b·A - a·B)/(a·b·(a - b))... written as (a·B - b·A)/(a·b·(b - a)) with A = exp(-ia) - 1 and
     // B = exp(-ib) - 1: one reciprocal and no 1/a, 1/b (the cancellation in the numerator is
-    // that of φ(b) - φ(a), no worse). A node that coincides with the anchor (|x| below 1e-150,
-    // e.g. k orthogonal to an edge) takes its limit: a -> 1 and A -> -i in the numerator and in
-    // the product a·b give (B + ib)/b², and the same with a and b swapped.
-    const Mask<N> a_zero = pabs(a) < 1e-150, b_zero = pabs(b) < 1e-150;
-    const Pack<N> sa = select(a_zero, one, a), sb = select(b_zero, one, b);
-    const Pack<N> A_re = select(a_zero, zero, ea.re), A_im = select(a_zero, -one, ea.im);
-    const Pack<N> B_re = select(b_zero, zero, eb.re), B_im = select(b_zero, -one, eb.im);
-    const Pack<N> inverse = preciprocal((sa * sb) * (b - a));
-    const Pack<N> rr = (sa * B_re - sb * A_re) * inverse, ri = (sa * B_im - sb * A_im) * inverse;
+    // that of φ(b) - φ(a), no worse).
+    const Pack<N> inverse = preciprocal((a * b) * (b - a));
+    const Pack<N> rr = (a * B.re - b * A.re) * inverse, ri = (a * B.im - b * A.im) * inverse;
     const Pack<N> rec_anchor = select(anchor_1, d1, zero);
     if constexpr (P == Path::kMixed) {
       const Mask<N> series_lane = hi - lo <= kMixedSplit;
