@@ -5,7 +5,7 @@
 // Usage: cache_bench [--meshes DIR] [--budget S] [--bands B,B,...] [--edit-band B] [MESH.ply ...]
 // Default meshes: knight-1k, bob-11k, armadillo-86k from ../shared/meshes; bands 8,16,32,64.
 //
-// The exact engine costs ~3-5 ns per triangle·coefficient per core, so large B on large meshes
+// The exact engine costs ~2-4 ns per triangle·coefficient per core, so large B on large meshes
 // takes minutes to hours. Within --budget seconds of computing per mesh the bands are really
 // computed; beyond it the time is extrapolated from the measured cost per triangle·coefficient
 // and printed with a '~' (estimate). Serving times are always measured: for bands that were not

@@ -2,15 +2,18 @@
 // meshes at model-frame wavenumbers of bands 16, 32, 64, one thread and all threads:
 //   fan     ExactTransform (signed-tetrahedron fan, scalar; the reference, works for subsets)
 //   frame   ExactFrameEngine (surface form, explicit SIMD kernels; closed meshes)
-// plus the largest difference between the two (relative to V/L³). The frame engine's times are
-// the best of three calls (the VM's run-to-run noise is ~10 %); CHIHAT_EXACT_ISA=baseline or
-// x86-64-v3 measures its narrower kernels.
+// plus the largest difference between the two (relative to V/L³). One-thread columns are the
+// calling thread's CPU time (CLOCK_THREAD_CPUTIME_ID: per core, and without the time other
+// tenants of the VM take, which made wall times vary by 10-30 % from run to run), all-thread
+// columns wall time; the frame engine's are the best of five calls. CHIHAT_EXACT_ISA=baseline
+// or x86-64-v3 measures its narrower kernels.
 //
 // Usage: exact_bench [--meshes DIR] [--seconds S] [MESH ...]
 // Default meshes: knight-1k, bob-11k, armadillo-86k from ../shared/meshes.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <cstdlib>
 #include <filesystem>
 #include <optional>
@@ -45,6 +48,20 @@ double seconds_of(F&& f) {
   const auto t0 = Clock::now();
   f();
   return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+double thread_cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// CPU seconds of the calling thread; EvalOptions{.threads = 1} runs the work on it.
+template <class F>
+double cpu_seconds_of(F&& f) {
+  const double t0 = thread_cpu_seconds();
+  f();
+  return thread_cpu_seconds() - t0;
 }
 
 }  // namespace
@@ -96,11 +113,11 @@ int main(int argc, char** argv) {
       const std::vector<chihat::Wavenumber> fan_ks(ks.begin(), ks.begin() + static_cast<long>(fan_count));
       double ns[4];
       std::vector<std::complex<double>> a, b;
-      ns[0] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 1}); });
+      ns[0] = cpu_seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 1}); });
       ns[1] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 0}); });
       ns[2] = ns[3] = 1e30;
-      for (int rep = 0; rep < 3; ++rep) {
-        ns[2] = std::min(ns[2], seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); }));
+      for (int rep = 0; rep < 5; ++rep) {
+        ns[2] = std::min(ns[2], cpu_seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); }));
         ns[3] = std::min(ns[3], seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); }));
       }
       for (int i = 0; i < 2; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(fan_ks.size()));
@@ -112,6 +129,7 @@ int main(int argc, char** argv) {
                   diff / solid->report.volume);
     }
   }
-  std::printf("max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; build s = ExactFrameEngine construction\n");
+  std::printf("1t: thread CPU time, all: wall time; max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; "
+              "build s = ExactFrameEngine construction\n");
   return 0;
 }

@@ -438,9 +438,9 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
   nvd sum_re[kGroup] = {}, sum_im[kGroup] = {};
   std::size_t b = 0;
   // Two blocks at a time where both take the series (with 16 SSE registers a pair spills: one
-  // block at a time there). The recurrence is always done one block at a time: its ~210
-  // instructions per block saturate both AVX-512 ports already, and a pair of them spills
-  // (bob-11k band 64: 5.4 ns per pair as pairs, 4.8 ns one block at a time).
+  // block at a time there). The divided difference is always done one block at a time: a pair
+  // of them spills (bob-11k band 64: 5.4 ns per pair as pairs, 4.8 ns one block at a time, with
+  // the kernel of the time), and its ~110 instructions per block keep both AVX-512 ports busy.
   constexpr bool kPairs = kNative >= 4;
   for (; kPairs && b + 2 <= block_count; b += 2) {
     for (int f = 0; f < group.count; ++f) {

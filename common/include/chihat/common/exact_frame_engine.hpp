@@ -17,8 +17,8 @@
 // which are open triangle sets, use ExactTransform.
 //
 // Accuracy: within a few 1e-15·V of the fan on the reference meshes (tests: <= 1e-13·V/L³ per
-// coefficient). Memory: ~110 bytes per triangle plus the fan's copy of the mesh. Speed: 3-5 ns
-// per triangle·wavenumber pair on one AVX-512 core (bench/exact_bench).
+// coefficient). Memory: ~110 bytes per triangle plus the fan's copy of the mesh. Speed: 2-4 ns
+// per triangle·wavenumber pair on one AVX-512 core (bench/exact_bench; docs/exact-engine.md §6).
 // Thread safety: const methods may run concurrently. Complexity O(T) per coefficient, parallel
 // over groups of 8 coefficients; construction O(T log T).
 

@@ -72,7 +72,7 @@ using ComputeProgress = std::function<void(int band, std::size_t values, double 
 
 // Bands 0..max_band of `solid` (a closed, outward solid: make_solid) in `frame`, with
 // ExactFrameEngine, one band at a time. kInvalidArgument for max_band outside
-// 0..kMaxSupportedBand. O(T·C) (~3–5 ns per triangle·coefficient per AVX-512 core), parallel per band.
+// 0..kMaxSupportedBand. O(T·C) (~2–4 ns per triangle·coefficient per AVX-512 core), parallel per band.
 Result<ModelBands> compute_bands(const TriangleMesh& solid, const ModelFrame& frame, int max_band,
                                  const EvalOptions& options = {}, const ComputeProgress& progress = {});
 
