@@ -33,7 +33,11 @@ using vd = double __attribute__((vector_size(kLanes * sizeof(double))));  // a b
 //   - every spread <= kTaylorAllBelow: the series for all (|d| <= 3, order <= 26);
 //   - every spread > kRecurrenceAllAbove: the divided difference for all (its divisor is then
 //     >= 1/8, so rounding is amplified at most ~16x: ~4e-15 relative per term);
-//   - otherwise the series where spread <= kMixedSplit and the divided difference above.
+//   - otherwise the series where spread <= kMixedSplit and the divided difference above;
+//   - except that where the chunk's reach is >= kTaylorAllBelow, so that its series takes the
+//     full order (26 terms), a block whose every spread is > kRecurrenceAllAbove takes the
+//     divided difference even if all are <= 3: ~110 vector instructions per block against ~128
+//     (bob-11k band 32 3.2 -> 2.5 ns/pair, armadillo-86k band 64 3.3 -> 2.9).
 // Measured on bob-11k, armadillo-86k and igea-269k at bands 16-64 (random shell wavenumbers):
 // with one split at 1 rad 26-92 % of the blocks needed both paths; with 0.5/1.0 for the two
 // lower points 0-25 %, with 0.25/0.25 0-5 % (rocker-arm-20k band 32 3.43 -> 3.19 ns/pair,
@@ -124,6 +128,7 @@ struct FrequencyGroup {
   int ikx[kGroup], iky[kGroup], ikz[kGroup];   // and as integers
   double reach_per_length[kGroup];             // scale·|k|: |d| <= it times an edge length
   int order_all[kGroup], order_mixed[kGroup];  // Taylor orders for the current chunk
+  bool recurrence_first[kGroup];               // the chunk's reach >= kTaylorAllBelow
 };
 
 // The kernels are compiled once per instruction set and the widest the CPU has is picked at run
@@ -334,6 +339,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
             const double reach = group[g].reach_per_length[f] * chunk_edge_[chunk / kChunkBlocks];
             group[g].order_all[f] = kOrders.order[static_cast<int>(std::min(reach, kTaylorAllBelow) * 16.0)];
             group[g].order_mixed[f] = kOrders.order[static_cast<int>(std::min(reach, kMixedSplit) * 16.0)];
+            group[g].recurrence_first[f] = reach >= kTaylorAllBelow;
           }
           kernels().accumulate(blocks_.data() + chunk, count, roots_re_.data(), roots_im_.data(), group[g],
                                acc_re[g], acc_im[g]);

@@ -397,9 +397,10 @@ __attribute__((always_inline)) inline Nodes<B * kSub> block_nodes(const detail::
   return n;
 }
 
-// The path of block j's lanes: the spread of {0, d1, d2} against the switch points.
+// The path of block j's lanes: the spread of {0, d1, d2} against the switch points (see there;
+// recurrence_first: the divided difference wins over the series where both may be taken).
 template <int M>
-__attribute__((always_inline)) inline Path block_path(const Nodes<M>& n, int j) {
+__attribute__((always_inline)) inline Path block_path(const Nodes<M>& n, int j, bool recurrence_first) {
   bool series = true, recurrence = true;
   for (int s = 0; s < kSub; ++s) {
     const nvd d1 = n.d1.v[j * kSub + s], d2 = n.d2.v[j * kSub + s];
@@ -408,6 +409,7 @@ __attribute__((always_inline)) inline Path block_path(const Nodes<M>& n, int j) 
     series &= all_at_most(spread, kTaylorAllBelow);
     recurrence &= all_above(spread, kRecurrenceAllAbove);
   }
+  series &= !(recurrence_first & recurrence);  // bitwise: an early return here cost 10-18 % on every row
   return series ? Path::kSeries : (recurrence ? Path::kRecurrence : Path::kMixed);
 }
 
@@ -447,7 +449,8 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
       const detail::TriangleBlock* pair = blocks + b;
       asm("" : "+r"(pair));
       const auto n = block_nodes<2>(pair, roots_re, roots_im, group, f);
-      const Path first = block_path(n, 0), second = block_path(n, 1);
+      const bool recurrence_first = group.recurrence_first[f];
+      const Path first = block_path(n, 0, recurrence_first), second = block_path(n, 1, recurrence_first);
       if (first == second && first == Path::kSeries) {
         add_terms<Path::kSeries, 2 * kSub>(n, group.order_all[f], sum_re[f], sum_im[f]);
       } else {
@@ -461,7 +464,8 @@ void accumulate(const detail::TriangleBlock* blocks, std::size_t block_count, co
       const detail::TriangleBlock* one = blocks + b;
       asm("" : "+r"(one));
       const auto n = block_nodes<1>(one, roots_re, roots_im, group, f);
-      add_one(n, block_path(n, 0), group.order_all[f], group.order_mixed[f], sum_re[f], sum_im[f]);
+      add_one(n, block_path(n, 0, group.recurrence_first[f]), group.order_all[f], group.order_mixed[f], sum_re[f],
+              sum_im[f]);
     }
   }
   for (int f = 0; f < group.count; ++f) {
