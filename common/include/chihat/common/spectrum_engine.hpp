@@ -136,7 +136,7 @@ class SpectrumEngine {
 
   // Measured constants of the cost model (ns, one thread of the development VM, docs/PERFORMANCE.md).
   static constexpr double kExactNsPerPair = 250;
-  // ExactFrameEngine, one thread, per pair. Measured 2.5-3.7 since its last speed-ups (fills of
+  // ExactFrameEngine, one thread, per pair. Measured 2.0-2.8 since its last speed-ups (fills of
   // bob-11k 0..32 run 1.4x under this estimate), but kept: the spectrum estimate is as far over
   // for large meshes at low K (armadillo-86k K = 16: 1.33 s estimated, 0.69 s real), and lowering
   // this one alone would send those fills to the slower exact path. Recalibrate the two together.
