@@ -37,7 +37,7 @@ using vd = double __attribute__((vector_size(kLanes * sizeof(double))));  // a b
 //   - except that where the chunk's reach is >= kTaylorAllBelow, so that its series takes the
 //     full order (26 terms), a block whose every spread is > kRecurrenceAllAbove takes the
 //     divided difference even if all are <= 3: ~110 vector instructions per block against ~128
-//     (bob-11k band 32 3.2 -> 2.5 ns/pair, armadillo-86k band 64 3.3 -> 2.9).
+//     (bob-11k band 32 3.01 -> 2.49 ns/pair, armadillo-86k band 64 3.15 -> 2.80).
 // Measured on bob-11k, armadillo-86k and igea-269k at bands 16-64 (random shell wavenumbers):
 // with one split at 1 rad 26-92 % of the blocks needed both paths; with 0.5/1.0 for the two
 // lower points 0-25 %, with 0.25/0.25 0-5 % (rocker-arm-20k band 32 3.43 -> 3.19 ns/pair,
