@@ -17,7 +17,7 @@ __attribute__((always_inline)) inline nvd vabs(nvd a) { return (nvd)((nvl)a & 0x
 // compare and a masked move.
 __attribute__((always_inline)) inline nvd vmin(nvd a, nvd b) {
 #if defined(CHIHAT_KERNEL_AVX512)
-  return (nvd)_mm512_maskz_min_pd(0xff, (__m512d)a, (__m512d)b);  // maskz: see reciprocal()
+  return (nvd)_mm512_maskz_min_pd(0xff, (__m512d)a, (__m512d)b);  // maskz: the plain form trips -Wmaybe-uninitialized
 #elif CHIHAT_KERNEL_LANES == 4
   return (nvd)_mm256_min_pd((__m256d)a, (__m256d)b);
 #else
