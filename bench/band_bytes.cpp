@@ -12,11 +12,11 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/model_frame.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/exact/model_frame.hpp"
 
 namespace {
 

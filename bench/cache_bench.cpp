@@ -27,14 +27,14 @@
 #include <thread>
 #include <vector>
 
-#include "chihat/common/bands.hpp"
-#include "chihat/common/coefficient_cache.hpp"
-#include "chihat/common/content_hash.hpp"
-#include "chihat/common/exact_frame_engine.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_edit.hpp"
-#include "chihat/common/model_frame.hpp"
-#include "chihat/common/spectrum_engine.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/mesh/content_hash.hpp"
+#include "chihat/exact/exact_frame_engine.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/store/model_edit.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/spectrum/spectrum_engine.hpp"
 
 namespace {
 

@@ -22,10 +22,10 @@
 #include <thread>
 #include <vector>
 
-#include "chihat/common/exact_frame_engine.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/model_frame.hpp"
+#include "chihat/exact/exact_frame_engine.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/exact/model_frame.hpp"
 
 namespace {
 

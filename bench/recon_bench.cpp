@@ -20,10 +20,10 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/bands.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_distance.hpp"
-#include "chihat/common/reconstruction.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_distance.hpp"
+#include "chihat/recon/reconstruct.hpp"
 
 namespace {
 

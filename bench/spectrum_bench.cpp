@@ -32,11 +32,11 @@
 #include <thread>
 #include <vector>
 
-#include "chihat/common/exact_frame_engine.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/model_frame.hpp"
-#include "chihat/common/spectrum_engine.hpp"
+#include "chihat/exact/exact_frame_engine.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/spectrum/spectrum_engine.hpp"
 
 namespace {
 

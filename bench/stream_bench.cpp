@@ -35,8 +35,8 @@
 #include <vector>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/reconstruction.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/recon/reconstruct.hpp"
 
 extern char** environ;
 

@@ -1,30 +1,33 @@
-# One test executable per library layer; ctest runs each GoogleTest case as its own test.
+# One test executable per library layer; ctest runs each GoogleTest case as its own test. The
+# tests of common/ mirror its folders (tests/common/<folder>/); helpers shared by every test
+# executable live in tests/support/ (included as "support/...").
 include(GoogleTest)
 
 add_executable(chihat_tests
-  divided_difference_test.cpp
-  exact_transform_test.cpp
-  reference_vectors_test.cpp
-  model_frame_test.cpp
-  mesh_io_test.cpp
-  mesh_check_test.cpp
-  tool_test.cpp
-  openmesh_crosscheck_test.cpp
-  exact_frame_engine_test.cpp
-  bands_test.cpp
-  proto_test.cpp
-  selection_test.cpp
-  coefficient_cache_test.cpp
-  mesh_edit_test.cpp
-  reconstruction_test.cpp
-  mesh_distance_test.cpp
-  band_file_test.cpp
-  transfer_test.cpp
-  recon_tool_test.cpp
-  spectrum_engine_test.cpp
+  common/exact/divided_difference_test.cpp
+  common/exact/exact_transform_test.cpp
+  common/exact/reference_vectors_test.cpp
+  common/exact/model_frame_test.cpp
+  common/mesh/mesh_io_test.cpp
+  common/mesh/mesh_check_test.cpp
+  common/tools/tool_test.cpp
+  common/mesh/openmesh_crosscheck_test.cpp
+  common/exact/exact_frame_engine_test.cpp
+  common/bands/bands_test.cpp
+  proto/proto_test.cpp
+  common/mesh/selection_test.cpp
+  common/store/coefficient_cache_test.cpp
+  common/store/mesh_edit_test.cpp
+  common/recon/reconstruction_test.cpp
+  common/mesh/mesh_distance_test.cpp
+  common/bands/band_file_test.cpp
+  common/recon/transfer_test.cpp
+  common/tools/recon_tool_test.cpp
+  common/spectrum/spectrum_engine_test.cpp
   fuzz/fuzz_regression_test.cpp
 )
 target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
+target_include_directories(chihat_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
@@ -46,3 +49,8 @@ endif()
 if(TARGET chihat-view)
   add_subdirectory(viewer)
 endif()
+
+# The layering of docs/ARCHITECTURE.md: no include points up the order of common/'s folders,
+# common/ knows nothing of the network side, server/ and client/ never include each other.
+add_test(NAME LayeringCheck.IncludeOrder
+         COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layering/check_include_order.cmake)

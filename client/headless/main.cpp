@@ -13,9 +13,9 @@
 #include <string>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/reconstruction.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/recon/reconstruct.hpp"
 
 namespace {
 

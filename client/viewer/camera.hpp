@@ -6,8 +6,8 @@
 
 #include <glm/glm.hpp>
 
-#include "chihat/common/selection.hpp"
-#include "chihat/common/vec3.hpp"
+#include "chihat/mesh/selection.hpp"
+#include "chihat/base/vec3.hpp"
 
 namespace chihat::viewer {
 

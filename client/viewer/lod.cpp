@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 
 namespace chihat::viewer {
 

@@ -21,8 +21,8 @@
 #include <thread>
 #include <vector>
 
-#include "chihat/common/mesh.hpp"
-#include "chihat/common/reconstruction.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/recon/reconstruct.hpp"
 
 namespace chihat::viewer {
 

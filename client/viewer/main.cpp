@@ -23,8 +23,8 @@
 
 #include "camera.hpp"
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/mesh_io.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "lod.hpp"
 #include "render.hpp"
 #include "sources.hpp"

@@ -9,7 +9,7 @@
 
 #include <glm/gtc/type_ptr.hpp>
 
-#include "chihat/common/atomic_file.hpp"
+#include "chihat/base/atomic_file.hpp"
 
 namespace chihat::viewer {
 namespace {

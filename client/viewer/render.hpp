@@ -14,7 +14,7 @@
 
 #include <glm/glm.hpp>
 
-#include "chihat/common/result.hpp"
+#include "chihat/base/result.hpp"
 #include "lod.hpp"
 
 namespace chihat::viewer {

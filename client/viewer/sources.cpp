@@ -2,10 +2,10 @@
 
 #include <chrono>
 
-#include "chihat/common/band_file.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/exact_frame_engine.hpp"
-#include "chihat/common/mesh_check.hpp"
+#include "chihat/bands/band_file.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_frame_engine.hpp"
+#include "chihat/mesh/mesh_check.hpp"
 
 namespace chihat::viewer {
 

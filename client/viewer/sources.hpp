@@ -15,8 +15,8 @@
 #include <thread>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/mesh.hpp"
-#include "chihat/common/result.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/base/result.hpp"
 #include "lod.hpp"
 
 namespace chihat::viewer {

@@ -12,10 +12,10 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/result.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/base/result.hpp"
 #include "recon_commands.hpp"
 
 namespace {

@@ -9,14 +9,14 @@
 #include <optional>
 #include <string>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/band_file.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_distance.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/reconstruction.hpp"
-#include "chihat/common/transfer.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/band_file.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_distance.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/recon/reconstruct.hpp"
+#include "chihat/recon/transfer.hpp"
 
 namespace chihat::tool {
 

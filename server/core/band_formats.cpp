@@ -7,7 +7,7 @@
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <nlohmann/json.hpp>
 
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 #include "core/wire.hpp"
 
 namespace chihat::server {

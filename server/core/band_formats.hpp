@@ -19,9 +19,9 @@
 #include <string_view>
 #include <vector>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/coefficient_cache.hpp"
-#include "chihat/common/result.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/base/result.hpp"
 
 namespace chihat::server {
 

@@ -4,8 +4,8 @@
 #include <system_error>
 #include <utility>
 
-#include "chihat/common/content_hash.hpp"
-#include "chihat/common/mesh_io.hpp"
+#include "chihat/mesh/content_hash.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "core/limits.hpp"
 
 namespace chihat::server {

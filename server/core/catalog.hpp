@@ -19,11 +19,11 @@
 #include <string_view>
 #include <vector>
 
-#include "chihat/common/coefficient_cache.hpp"
-#include "chihat/common/mesh.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/model_frame.hpp"
-#include "chihat/common/result.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/base/result.hpp"
 
 namespace chihat::server {
 

@@ -9,15 +9,15 @@
 
 #include <nlohmann/json.hpp>
 
-#include "chihat/common/bands.hpp"
-#include "chihat/common/content_hash.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_edit.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/reconstruction.hpp"
-#include "chihat/common/text_parse.hpp"
-#include "chihat/common/transfer.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/content_hash.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/store/model_edit.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/recon/reconstruct.hpp"
+#include "chihat/base/text_parse.hpp"
+#include "chihat/recon/transfer.hpp"
 #include "core/band_formats.hpp"
 #include "core/wire.hpp"
 

@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <string>
 
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 
 namespace chihat::server {
 

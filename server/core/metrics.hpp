@@ -13,7 +13,7 @@
 #include <mutex>
 #include <string>
 
-#include "chihat/common/coefficient_cache.hpp"
+#include "chihat/store/coefficient_cache.hpp"
 #include "core/limits.hpp"
 
 namespace chihat::server {

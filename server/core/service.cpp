@@ -4,7 +4,7 @@
 #include <thread>
 #include <utility>
 
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 
 namespace chihat::server {
 

@@ -17,8 +17,8 @@
 #include <string_view>
 #include <vector>
 
-#include "chihat/common/coefficient_cache.hpp"
-#include "chihat/common/result.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/base/result.hpp"
 #include "core/catalog.hpp"
 #include "core/compute_pool.hpp"
 #include "core/limits.hpp"

@@ -5,8 +5,8 @@
 #include <cstdlib>
 #include <vector>
 
-#include "chihat/common/content_hash.hpp"
-#include "chihat/common/text_parse.hpp"
+#include "chihat/mesh/content_hash.hpp"
+#include "chihat/base/text_parse.hpp"
 
 namespace chihat::server {
 

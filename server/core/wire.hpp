@@ -9,11 +9,11 @@
 #include <string>
 #include <string_view>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/coefficient_cache.hpp"
-#include "chihat/common/model_frame.hpp"
-#include "chihat/common/result.hpp"
-#include "chihat/common/selection.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/base/result.hpp"
+#include "chihat/mesh/selection.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/catalog.hpp"
 

@@ -20,7 +20,7 @@
 #include <memory>
 #include <string>
 
-#include "chihat/common/result.hpp"
+#include "chihat/base/result.hpp"
 #include "core/service.hpp"
 
 namespace chihat::server {

@@ -9,8 +9,8 @@
 #include <algorithm>
 #include <sstream>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/mesh_check.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/mesh/mesh_check.hpp"
 #include "client_test_support.hpp"
 
 namespace chihat::client {

@@ -20,11 +20,11 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/bands.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/model_frame.hpp"
-#include "../temp_dir.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "support/temp_dir.hpp"
 
 extern char** environ;
 

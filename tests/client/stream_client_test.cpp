@@ -14,7 +14,7 @@
 #include <thread>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/band_codec.hpp"
+#include "chihat/bands/band_codec.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "client_test_support.hpp"
 

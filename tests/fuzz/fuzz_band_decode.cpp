@@ -13,8 +13,8 @@
 #include <string>
 #include <string_view>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;

@@ -9,9 +9,9 @@
 #include <cstdint>
 #include <string>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/selection.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/selection.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "fuzz_support.hpp"

@@ -9,8 +9,8 @@
 #include <string>
 #include <string_view>
 
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_io.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;

@@ -9,9 +9,9 @@
 #include <limits>
 #include <string>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/selection.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/selection.hpp"
 
 namespace chihat {
 namespace {

@@ -9,8 +9,8 @@
 #include <cstdint>
 #include <string>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "fuzz_support.hpp"

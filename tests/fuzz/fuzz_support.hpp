@@ -11,7 +11,7 @@
 #include <memory>
 #include <string>
 
-#include "chihat/common/mesh_check.hpp"
+#include "chihat/mesh/mesh_check.hpp"
 #include "core/catalog.hpp"
 #include "core/service.hpp"
 

@@ -16,8 +16,8 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/mesh_io.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "fuzz_support.hpp"

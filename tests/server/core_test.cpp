@@ -8,14 +8,14 @@
 
 #include <nlohmann/json.hpp>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/exact_frame_engine.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/mesh_edit.hpp"
-#include "chihat/common/mesh_io.hpp"
-#include "chihat/common/reconstruction.hpp"
-#include "chihat/common/selection.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_frame_engine.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/store/model_edit.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/recon/reconstruct.hpp"
+#include "chihat/mesh/selection.hpp"
 #include "core/band_formats.hpp"
 #include "core/http_api.hpp"
 #include "core/rate_limiter.hpp"

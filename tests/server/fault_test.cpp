@@ -46,15 +46,15 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/coefficient_cache.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/store/coefficient_cache.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/catalog.hpp"
 #include "core/wire.hpp"
 #include "net_test_client.hpp"
-#include "server_child.hpp"
-#include "temp_dir.hpp"
-#include "test_support.hpp"
+#include "support/server_child.hpp"
+#include "support/temp_dir.hpp"
+#include "support/test_support.hpp"
 
 extern char** environ;
 

@@ -35,8 +35,8 @@
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"

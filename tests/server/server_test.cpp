@@ -24,13 +24,13 @@
 #include <boost/beast/websocket.hpp>
 #include <google/protobuf/io/coded_stream.h>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/mesh_io.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"
 #include "net_test_client.hpp"
-#include "server_child.hpp"
+#include "support/server_child.hpp"
 #include "server_test_support.hpp"
 
 extern char** environ;

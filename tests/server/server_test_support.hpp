@@ -14,12 +14,12 @@
 #include <string>
 #include <vector>
 
-#include "chihat/common/bands.hpp"
-#include "chihat/common/exact_transform.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/model_frame.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/exact/model_frame.hpp"
 #include "core/service.hpp"
-#include "test_support.hpp"
+#include "support/test_support.hpp"
 
 namespace chihat::server::test {
 

@@ -9,6 +9,7 @@ endif()
 include(GoogleTest)
 pkg_check_modules(VIEWER_TEST_STB REQUIRED IMPORTED_TARGET stb)
 add_executable(chihat_viewer_tests viewer_test.cpp)
+target_include_directories(chihat_viewer_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(chihat_viewer_tests PRIVATE chihat_viewer_core PkgConfig::VIEWER_TEST_STB GTest::gtest
                                                   GTest::gtest_main chihat::warnings)
 target_compile_definitions(chihat_viewer_tests PRIVATE

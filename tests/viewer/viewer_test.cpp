@@ -29,13 +29,13 @@
 #include <vector>
 
 #include "camera.hpp"
-#include "chihat/common/band_file.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/mesh_check.hpp"
-#include "chihat/common/selection.hpp"
+#include "chihat/bands/band_file.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/selection.hpp"
 #include "lod.hpp"
-#include "../server_child.hpp"
-#include "../temp_dir.hpp"
+#include "support/server_child.hpp"
+#include "support/temp_dir.hpp"
 
 extern char** environ;
 

@@ -5,7 +5,7 @@
 #include <string>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 
 namespace chihat::client {
 

@@ -21,7 +21,7 @@
 #include <thread>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 #include "wire.hpp"
 
 namespace chihat::client {

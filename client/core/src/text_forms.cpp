@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "chihat/client/stream_client.hpp"
-#include "chihat/common/bands.hpp"
-#include "chihat/common/text_parse.hpp"
+#include "chihat/bands/bands.hpp"
+#include "chihat/base/text_parse.hpp"
 
 namespace chihat::client {
 

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "chihat/common/bands.hpp"
+#include "chihat/bands/bands.hpp"
 
 namespace chihat::client::detail {
 

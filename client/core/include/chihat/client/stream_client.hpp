@@ -31,11 +31,11 @@
 #include <string_view>
 #include <vector>
 
-#include "chihat/common/band_codec.hpp"
-#include "chihat/common/reconstruction.hpp"
-#include "chihat/common/result.hpp"
-#include "chihat/common/selection.hpp"
-#include "chihat/common/vec3.hpp"
+#include "chihat/bands/band_codec.hpp"
+#include "chihat/recon/reconstruct.hpp"
+#include "chihat/base/result.hpp"
+#include "chihat/mesh/selection.hpp"
+#include "chihat/base/vec3.hpp"
 
 namespace chihat::client {
 

@@ -1,0 +1,15 @@
+# chihat::mesh — triangle meshes: reading and writing files, validation as a solid, edits,
+# selections of triangles, content hashes, distances between meshes.
+add_library(chihat_mesh
+  src/mesh.cpp
+  src/mesh_io.cpp
+  src/mesh_check.cpp
+  src/mesh_distance.cpp
+  src/mesh_edit.cpp
+  src/selection.cpp
+  src/selection_text.cpp
+  src/content_hash.cpp
+)
+add_library(chihat::mesh ALIAS chihat_mesh)
+target_include_directories(chihat_mesh PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(chihat_mesh PUBLIC chihat::base TBB::tbb PRIVATE chihat::warnings)

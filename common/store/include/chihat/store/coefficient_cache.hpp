@@ -1,0 +1,198 @@
+#pragma once
+// CoefficientCache: coefficient bands (bands.hpp) of models, computed lazily and kept in an
+// in-memory LRU with a byte budget, backed by an optional on-disk directory that survives
+// restarts.
+//
+// A model is a ModelSource: a mesh, its content hash (content_hash.hpp), a model frame
+// (model_frame.hpp) and a triangle selection (selection.hpp). Its ModelKey — content hash,
+// frame centre and period, selection hash, cache format version — names its bands; anything
+// that changes the coefficients changes the key. Values are the Fourier-series coefficients
+// c_k = F(k/L)·exp(2πi k·c/L)/L³ (dimensionless: volume fractions of the period cube) of the
+// selection's fan from the frame centre, stored exactly as complex<double>, in the canonical
+// order of band_wavenumbers(b).
+//
+// Disk layout: one file per (key, band), "<sha1(key text)>-<band>.chb", written atomically
+// (temporary file in the same directory, write, fsync, rename, fsync of the directory). Header:
+// magic "CHIHATCB", u32 format version, i32 band, u64 count, u32 key length, the key text, and
+// the SHA-1 of the header and the payload; payload: count × (re, im) binary64, little-endian.
+// A file that fails any check (size, magic, version, key, band, count, checksum) is reported
+// through CacheOptions::diagnostics, deleted, recomputed and rewritten; it is never served.
+// Disk eviction removes the least recently used files first (file mtime, refreshed on a hit, so
+// the order survives restarts) once the directory holds more than disk_budget_bytes.
+//
+// Thread safety: every method may be called concurrently. Concurrent requests for the same
+// missing (key, band) compute it once (single flight): one thread computes, the others wait for
+// its result. Returned BandValues are immutable and shared; they stay valid after eviction.
+// Several processes may share a directory (atomic renames keep files whole), but each enforces
+// the disk budget only over the files it knows of.
+//
+// Complexity: a memory hit is O(key length); a disk hit reads and checksums O(band size) bytes;
+// a miss costs O(T_sel · band_size(b)): for a whole model in the vectorised ExactFrameEngine
+// (plus its O(V·b) phase tables once per call), for a selection in the fan (ExactTransform,
+// fourier_coefficients). band_size(b) ≈ 2π b².
+//
+// Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
+// (SpectrumEngine::estimated_seconds × kFillMargin against estimated_frame_seconds,
+// docs/spectrum-engine.md §9) compares the exact engine on the missing bands with one
+// SpectrumEngine run for all |k|∞ <= K (K = the range's last band for bands(); for band(b) the
+// next of 16, 32, 64 at or above b, the other bands then stored as a prefetch, weighed against
+// band b alone — or against b..K, within spectrum_walk_latency × band b, when the previous
+// band() of the model asked for b − 1, as a streaming client does). When the spectrum is
+// cheaper, the bands are sliced from it and are within spectrum_tolerance·V/L³ of the exact
+// values instead of at rounding level. Progress is then coarse: the first missing band arrives after the whole
+// spectrum (seconds for 100k triangles at K = 64), the rest at once. Selections and edits
+// always use the exact engines.
+
+#include <complex>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_transform.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/base/result.hpp"
+#include "chihat/mesh/selection.hpp"
+
+namespace chihat {
+
+// Bumped whenever the disk format or the meaning of stored values changes: old files then no
+// longer match any key (and are reported and deleted when met).
+inline constexpr std::uint32_t kCoefficientCacheFormatVersion = 1;
+
+struct BandValues {
+  int band = 0;
+  std::vector<std::complex<double>> values;  // c_k for band_wavenumbers(band), same order
+  // Memory charged to the cache budget for this entry.
+  std::size_t bytes() const { return sizeof(BandValues) + values.capacity() * sizeof(std::complex<double>); }
+};
+using BandPtr = std::shared_ptr<const BandValues>;
+
+struct ModelKey {
+  std::string content_hash;    // content_hash(mesh)
+  Vec3 centre{};               // frame centre, mesh units
+  double period = 0;           // frame period L, mesh units
+  std::string selection_hash;  // selection_hash(selection); "all" for the whole model
+  std::uint32_t format_version = kCoefficientCacheFormatVersion;
+
+  // "chihat-bands v<version> mesh=<hash> centre=<x>,<y>,<z> period=<L> selection=<hash>",
+  // numbers in %.17g: equal texts ⇔ equal keys.
+  std::string text() const;
+  // SHA-1 of text(), 40 hex digits (disk file names).
+  std::string digest() const;
+  friend bool operator==(const ModelKey&, const ModelKey&) = default;
+};
+
+// What the cache computes from. Owns shared references, so a source may outlive its creator.
+// The cache trusts content_hash and selection_hash to describe mesh and triangles (as
+// make_model_source makes them); it validates the indices before computing.
+struct ModelSource {
+  std::shared_ptr<const TriangleMesh> mesh;
+  std::string content_hash;
+  ModelFrame frame;
+  std::shared_ptr<const std::vector<std::uint32_t>> triangles;  // selected indices; null: every triangle
+  std::string selection_hash = "all";
+};
+
+// Builds a source: hashes the mesh (O(V + T)) and selects (selection.hpp). A selection that
+// picks every triangle is keyed as "all", so it shares the whole model's cache entries.
+Result<ModelSource> make_model_source(std::shared_ptr<const TriangleMesh> mesh, const ModelFrame& frame,
+                                      const Selection& selection = Selection::all(),
+                                      const SelectionOptions& options = {});
+ModelKey model_key(const ModelSource& source);
+
+enum class BandOrigin {
+  kMemory,    // served from the in-memory LRU
+  kDisk,      // read back from the cache directory
+  kComputed,  // computed by this call
+  kShared,    // computed by a concurrent call for the same band, which this one waited for
+};
+
+struct CacheOptions {
+  std::size_t memory_budget_bytes = std::size_t{512} << 20;
+  std::filesystem::path disk_directory;                      // empty: memory only; created if missing
+  std::uint64_t disk_budget_bytes = std::uint64_t{4} << 30;
+  // Receives one line per problem met (damaged file, failed write, unusable directory). May be
+  // called from any requesting thread, concurrently; must not call back into the cache.
+  std::function<void(std::string_view)> diagnostics;
+  EvalOptions eval;  // threads for fourier_coefficients (relative_to_apex is set internally)
+  // Called before each band is computed (not for hits); for tests and instrumentation.
+  std::function<void(const ModelKey&, int band)> on_compute;
+  // Full-spectrum fills of whole models (see above): max error of their values, relative to
+  // V/L³; 0 turns them off (every value from the exact engine, to rounding).
+  double spectrum_tolerance = 1e-12;
+  // Largest K of a full-spectrum fill; its fine grid takes ~3·(4K)³·8 bytes (K = 64: 0.5 GB).
+  int spectrum_max_band = 64;
+  // FFTW plans of the fills: false, FFTW_ESTIMATE (no planning; the FFT runs a few times slower);
+  // true, FFTW_MEASURE with wisdom kept in disk_directory (seconds of planning once per grid size
+  // and machine, then the fastest FFT). See docs/spectrum-engine.md for the measured trade.
+  bool spectrum_measure_fft = false;
+  // A band(b) of a walk (b − 1 asked before) starts a fill only if the fill is estimated to take
+  // at most this many times band b's own exact computation: the latency of progressive streams.
+  double spectrum_walk_latency = 4;
+};
+
+struct CacheStats {
+  std::uint64_t memory_hits = 0;
+  std::uint64_t disk_hits = 0;
+  std::uint64_t shared_waits = 0;          // requests that waited for another thread's computation
+  std::uint64_t computed_bands = 0;
+  std::uint64_t computed_coefficients = 0;
+  std::uint64_t memory_evictions = 0;
+  std::uint64_t disk_writes = 0;
+  std::uint64_t disk_write_failures = 0;
+  // True from a failed band-file write (disk full, EFBIG, EIO, ...) until the next one succeeds.
+  // Failed writes are reported through diagnostics once a minute at most (with the count since
+  // the last report), and the next successful write after a report says so once.
+  bool disk_write_failing = false;
+  std::uint64_t disk_evictions = 0;
+  std::uint64_t corrupt_files = 0;         // detected, reported and deleted
+  std::uint64_t spectrum_fills = 0;        // full-spectrum (SpectrumEngine) computations
+  std::uint64_t prefetched_bands = 0;      // bands a band() fill stored beyond the one asked for
+  std::size_t memory_entries = 0;
+  std::size_t memory_bytes = 0;
+  std::size_t disk_files = 0;
+  std::uint64_t disk_bytes = 0;
+  bool disk_enabled = false;
+};
+
+// Called once per band as it becomes available, in increasing band order, on the calling thread.
+using CacheProgress = std::function<void(int band, BandOrigin origin)>;
+
+class CoefficientCache {
+ public:
+  // Never fails: an unusable disk directory is reported through diagnostics and disables the
+  // disk tier (stats().disk_enabled). Scans the directory (O(files)), removes stale temporaries
+  // and evicts down to the disk budget.
+  explicit CoefficientCache(CacheOptions options);
+  ~CoefficientCache();
+  CoefficientCache(const CoefficientCache&) = delete;
+  CoefficientCache& operator=(const CoefficientCache&) = delete;
+
+  // Band b (0 <= b <= kMaxSupportedBand) of the source, from memory, disk or computed.
+  Result<BandPtr> band(const ModelSource& source, int b, BandOrigin* origin = nullptr);
+  // Bands from..to inclusive; only the missing ones are computed, sharing one ExactTransform.
+  Result<std::vector<BandPtr>> bands(const ModelSource& source, int from, int to,
+                                     const CacheProgress& progress = {});
+  // Stores values obtained elsewhere (an incremental update, mesh_edit.hpp) under `key`, in
+  // memory and on disk. kInvalidArgument when the band or the value count is wrong.
+  Result<bool> put(const ModelKey& key, BandPtr values);
+  // Memory or disk only, never computes; nullptr when absent.
+  BandPtr find(const ModelKey& key, int b);
+  // Drops every in-memory entry (the disk tier is kept).
+  void clear_memory();
+
+  CacheStats stats() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace chihat

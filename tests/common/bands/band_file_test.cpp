@@ -1,0 +1,183 @@
+// Band files: exact round trips, and a precise error for every kind of damage.
+#include <gtest/gtest.h>
+
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <unistd.h>
+
+#include "chihat/bands/band_file.hpp"
+#include "chihat/bands/bands.hpp"
+#include "support/test_support.hpp"
+
+namespace chihat {
+namespace {
+
+ModelBands sample_bands(int max_band) {
+  const TriangleMesh box = test::make_box({-0.5, 0.25, 10}, {1.5, 0.75, 11});
+  auto frame = ModelFrame::around(bounding_box(box));
+  auto bands = compute_bands(box, *frame, max_band);
+  EXPECT_TRUE(bands.ok());
+  return std::move(*bands);
+}
+
+std::filesystem::path temp_path(const std::string& name) {
+  return std::filesystem::temp_directory_path() / ("chihat_band_file_" + std::to_string(::getpid()) + "_" + name);
+}
+
+std::string message_of(std::string_view bytes) {
+  auto r = decode_band_file(bytes, "m.chb");
+  if (r.ok()) return "";
+  EXPECT_EQ(r.error().code, ErrorCode::kParse);
+  EXPECT_EQ(r.error().message.rfind("m.chb: ", 0), 0u) << r.error().message;
+  return r.error().message;
+}
+
+void put_u32(std::string& bytes, std::size_t offset, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) bytes[offset + i] = static_cast<char>((v >> (8 * i)) & 0xff);
+}
+
+TEST(BandFile, RoundTripIsExact) {
+  const ModelBands bands = sample_bands(6);
+  const auto path = temp_path("exact.chb");
+  ASSERT_TRUE(save_bands(bands, path).ok());
+  auto loaded = load_bands(path);
+  ASSERT_TRUE(loaded.ok()) << loaded.error().message;
+  EXPECT_EQ(loaded->frame.centre(), bands.frame.centre());
+  EXPECT_EQ(loaded->frame.period(), bands.frame.period());
+  ASSERT_EQ(loaded->band_count(), 7);
+  for (int b = 0; b <= 6; ++b) {
+    ASSERT_EQ(loaded->bands[b].size(), band_size(b));
+    for (std::size_t i = 0; i < band_size(b); ++i) ASSERT_EQ(loaded->bands[b][i], bands.bands[b][i]);
+  }
+  // The documented size, and no temporary file left behind.
+  std::size_t expected = kBandFileHeaderBytes + kBandFileChecksumBytes;
+  for (int b = 0; b <= 6; ++b) expected += kBandFileBandHeaderBytes + 16 * band_size(b);
+  EXPECT_EQ(std::filesystem::file_size(path), expected);
+  for (const auto& entry : std::filesystem::directory_iterator(path.parent_path())) {
+    EXPECT_EQ(entry.path().string().find(path.string() + ".tmp"), std::string::npos);
+  }
+  std::filesystem::remove(path);
+}
+
+TEST(BandFile, HeaderLayoutIsTheDocumentedOne) {
+  const ModelBands bands = sample_bands(2);
+  auto bytes = encode_band_file(bands);
+  ASSERT_TRUE(bytes.ok());
+  const std::string& s = *bytes;
+  EXPECT_EQ(s.substr(0, 8), "CHIHATBF");
+  EXPECT_EQ(s[8], 1);   // version
+  EXPECT_EQ(s[12], 0);  // float64
+  double period;
+  std::memcpy(&period, s.data() + 40, 8);  // little-endian hosts only; the test machine is one
+  EXPECT_EQ(period, bands.frame.period());
+  EXPECT_EQ(s[48], 3);  // bands 0..2
+  EXPECT_EQ(s[56], 0);  // band 0 header: index 0, one value, 16 bytes
+  EXPECT_EQ(s[60], 1);
+  EXPECT_EQ(s[64], 16);
+}
+
+TEST(BandFile, LossyEncodingsRoundTripWithinTheirBounds) {
+  const ModelBands bands = sample_bands(5);
+  for (const BandEncoding e : {BandEncoding::kFloat32, BandEncoding::kQuantized16}) {
+    auto bytes = encode_band_file(bands, e);
+    ASSERT_TRUE(bytes.ok());
+    auto back = decode_band_file(*bytes, "lossy");
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    for (int b = 0; b <= 5; ++b) {
+      const double scale = quantized16_scale(bands.bands[b]);
+      for (std::size_t i = 0; i < band_size(b); ++i) {
+        const auto v = bands.bands[b][i], w = back->bands[b][i];
+        const double bound = e == BandEncoding::kFloat32 ? 6e-8 * std::abs(v) + 1e-300
+                                                         : quantized16_error_bound(scale) * 1.0001;
+        EXPECT_LE(std::abs(v.real() - w.real()), bound);
+        EXPECT_LE(std::abs(v.imag() - w.imag()), bound);
+      }
+    }
+  }
+}
+
+TEST(BandFile, EveryTruncationIsAnError) {
+  auto bytes = encode_band_file(sample_bands(3));
+  ASSERT_TRUE(bytes.ok());
+  for (std::size_t n = 0; n < bytes->size(); ++n) {
+    const std::string m = message_of(std::string_view(*bytes).substr(0, n));
+    ASSERT_FALSE(m.empty()) << n;
+    if (n >= kBandFileHeaderBytes + kBandFileChecksumBytes) {
+      EXPECT_NE(m.find("truncated"), std::string::npos) << m;
+    }
+  }
+  EXPECT_NE(message_of(*bytes + "x").find("trailing bytes"), std::string::npos);
+}
+
+TEST(BandFile, DamageGetsAPreciseMessage) {
+  auto good = encode_band_file(sample_bands(3));
+  ASSERT_TRUE(good.ok());
+  auto damaged = [&](auto edit) {
+    std::string s = *good;
+    edit(s);
+    return message_of(s);
+  };
+  EXPECT_NE(damaged([](std::string& s) { s[0] = 'X'; }).find("magic"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 8, 2); }).find("version 2"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 12, 7); }).find("unknown encoding 7"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { std::memset(s.data() + 40, 0, 8); }).find("invalid frame"),
+            std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 0); }).find("band count 0"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 100000); }).find("band count 100000"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 5); }).find("truncated"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 52, 1); }).find("reserved"), std::string::npos);
+  // Band 1's header: after the file header and band 0 (16 + 16 bytes).
+  const std::size_t band1 = kBandFileHeaderBytes + kBandFileBandHeaderBytes + 16;
+  const std::string count = damaged([&](std::string& s) { put_u32(s, band1 + 4, 5); });
+  EXPECT_NE(count.find("band 1 header at offset 88: value count 5, expected " + std::to_string(band_size(1))),
+            std::string::npos)
+      << count;
+  EXPECT_NE(damaged([&](std::string& s) { put_u32(s, band1, 9); }).find("band index 9"), std::string::npos);
+  const std::string payload = damaged([&](std::string& s) { put_u32(s, band1 + 8, 47); });
+  EXPECT_NE(payload.find("payload of 47 bytes, expected " + std::to_string(16 * band_size(1))), std::string::npos)
+      << payload;
+  // A NaN value: named by its band.
+  const std::string nan = damaged([&](std::string& s) {
+    const double q = std::numeric_limits<double>::quiet_NaN();
+    std::memcpy(s.data() + band1 + kBandFileBandHeaderBytes, &q, 8);
+  });
+  EXPECT_NE(nan.find("band 1"), std::string::npos) << nan;
+  EXPECT_NE(nan.find("not finite"), std::string::npos) << nan;
+  // A finite but wrong value: only the checksum sees it.
+  const std::string flipped = damaged([&](std::string& s) { s[band1 + kBandFileBandHeaderBytes + 3] ^= 0x10; });
+  EXPECT_NE(flipped.find("checksum mismatch"), std::string::npos) << flipped;
+  EXPECT_NE(damaged([](std::string& s) { s.back() ^= 1; }).find("checksum mismatch"), std::string::npos);
+}
+
+TEST(BandFile, FileErrorsNameTheFile) {
+  auto missing = load_bands("/nonexistent/dir/m.chb");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().code, ErrorCode::kIo);
+  EXPECT_NE(missing.error().message.find("/nonexistent/dir/m.chb"), std::string::npos);
+  auto unwritable = save_bands(sample_bands(1), "/nonexistent/dir/m.chb");
+  ASSERT_FALSE(unwritable.ok());
+  EXPECT_EQ(unwritable.error().code, ErrorCode::kIo);
+  const auto garbage = temp_path("garbage.chb");
+  {
+    std::ofstream f(garbage, std::ios::binary);
+    f << "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+  }
+  auto g = load_bands(garbage);
+  ASSERT_FALSE(g.ok());
+  EXPECT_EQ(g.error().code, ErrorCode::kParse);
+  EXPECT_NE(g.error().message.find(garbage.string() + ": not a chihat band file"), std::string::npos)
+      << g.error().message;
+  std::filesystem::remove(garbage);
+  // Invalid bands are refused before anything is written.
+  ModelBands bad = sample_bands(2);
+  bad.bands[2].pop_back();
+  EXPECT_EQ(save_bands(bad, temp_path("bad.chb")).error().code, ErrorCode::kInvalidArgument);
+  EXPECT_FALSE(std::filesystem::exists(temp_path("bad.chb")));
+}
+
+}  // namespace
+}  // namespace chihat
