@@ -5,8 +5,16 @@ add_library(chihat_spectrum
   src/triangle_quadrature.cpp
   src/nufft.cpp
   src/spectrum_engine.cpp
+  src/spectrum_plan.cpp
+  src/spectrum_run.cpp
+  src/spreader.cpp
+  src/low_band.cpp
 )
 add_library(chihat::spectrum ALIAS chihat_spectrum)
+# Private to this folder: spread_pieces.hpp (pieces, Duffy rules), spectrum_run.hpp (the stages of
+# one computation), low_band.hpp. GCC contracts a*b + c into FMAs in the AVX2/AVX-512 spreader by
+# default, and which expressions it contracts depends on what it inlines there: moving code
+# between these files can change results by an ulp (seen: <= 3.5e-18 on knight-1k at K >= 20).
 target_include_directories(chihat_spectrum PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(chihat_spectrum PUBLIC chihat::exact TBB::tbb PkgConfig::FFTW3 ${FFTW3_THREADS_LIBRARY}
                                       PRIVATE chihat::warnings)

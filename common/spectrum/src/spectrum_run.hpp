@@ -1,0 +1,121 @@
+#pragma once
+// Private to chihat::spectrum: one call of SpectrumEngine::compute as named stages
+// (spectrum_plan.cpp: measure, plan the quadrature, choose the width and the low band;
+// spectrum_run.cpp: grids, spreading, FFT, low band, assembly).
+// Ownership: borrows the mesh, frame, options and error model for its lifetime. Thread safety:
+// one run per thread; its parallel stages use the caller's oneTBB arena.
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <vector>
+
+#include "chihat/exact/model_frame.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/spectrum/nufft.hpp"
+#include "chihat/spectrum/spectrum_engine.hpp"
+#include "chihat/spectrum/triangle_quadrature.hpp"
+#include "low_band.hpp"
+#include "spread_pieces.hpp"
+
+namespace chihat::spectrum_detail {
+
+using Clock = std::chrono::steady_clock;
+inline double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Budget shares of the tolerance.
+constexpr double kQuadratureShare = 0.25, kNufftShare = 0.5, kLowShare = 0.25;
+// Per-thread fine grids are used (instead of colored bins) when the extra grids need at most this.
+constexpr std::size_t kPrivateGridBudget = std::size_t{96} << 20;
+
+// kInvalidArgument / kInvalidMesh / kLimit for what SpectrumEngine::coefficients refuses. O(V + T).
+Result<bool> check_spectrum_input(const TriangleMesh& mesh, int K, const SpectrumOptions& options);
+
+enum class LowMethod { kNone, kDirect, kExact, kNufft };
+
+// The kernel width and the low band chosen for a run.
+struct WidthChoice {
+  int width = nufft::kMaxWidth;
+  double low_radius = 0;  // k_req: modes with |k| below it go to the low band
+  LowMethod low_method = LowMethod::kNone;
+};
+
+// The spectrum of |k|∞ <= K on a smaller grid, for the low band (SpectrumEngine::compute one
+// level down).
+using InnerSpectrum = std::function<Result<CoefficientGrid>(int K, SpectrumStats* stats)>;
+
+// One call of SpectrumEngine::compute as its stages (docs/spectrum-engine.md): measure the mesh,
+// plan the quadrature for a share of the tolerance, choose the kernel width and the low band
+// (and replan with the share left over), allocate the fine grids, spread, FFT, sum the low band,
+// assemble the coefficients. The members are what one stage hands to the next. Stages that run
+// in parallel do so in the caller's oneTBB arena.
+class SpectrumRun {
+ public:
+  SpectrumRun(const TriangleMesh& mesh, const ModelFrame& frame, int K, const SpectrumOptions& options,
+              const QuadratureErrorModel& model, int depth, InnerSpectrum inner, SpectrumStats& stats)
+      : mesh_(mesh), frame_(frame), K_(K), options_(options), model_(model), depth_(depth), inner_(std::move(inner)),
+        stats_(stats), centre_(frame.centre()), L_(frame.period()), T_(mesh.triangles.size()), tol_(options.tolerance) {}
+
+  // Volume (the k = 0 coefficient, about the centre: no cancellation from a far origin) and
+  // area; kInvalidMesh for a mesh that bounds no volume.
+  Result<bool> measure_mesh();
+  double volume() const { return volume_; }
+
+  // Every stage after measure_mesh, for K >= 1, filling `out` (already sized (2K + 1)³).
+  Result<bool> run(Clock::time_point t_start, CoefficientGrid& out);
+
+ private:
+  void set_grid_parameters();
+  Result<bool> plan_quadrature(double share);
+  void split_triangles(double cap);
+  void bin_pieces(const DuffyRuleChooser& chooser, std::vector<std::uint32_t>& bin_of, std::vector<std::uint32_t>& cell_of,
+                  std::vector<std::uint16_t>& points_of);
+  void sort_pieces_by_bin(const std::vector<std::uint32_t>& bin_of, const std::vector<std::uint32_t>& cell_of,
+                          const std::vector<std::uint16_t>& points_of);
+  double low_radius(int w) const;
+  double band_points(int band) const;
+  double low_cost(double radius, LowMethod* method) const;
+  WidthChoice choose_width() const;
+  Result<std::vector<nufft::FineGrid>> allocate_grids();
+  void spread(std::vector<nufft::FineGrid>& grids);
+  Result<LowBand> low_band(const WidthChoice& choice);
+  void assemble(const nufft::EsKernel& kernel, const nufft::FineGrid& grid, const LowBand& low, double k_req,
+                CoefficientGrid& out) const;
+
+  const TriangleMesh& mesh_;
+  const ModelFrame& frame_;
+  const int K_;
+  const SpectrumOptions& options_;
+  const QuadratureErrorModel& model_;
+  const int depth_;
+  const InnerSpectrum inner_;
+  SpectrumStats& stats_;
+  const Vec3 centre_;
+  const double L_;
+  const std::size_t T_;
+  const double tol_;
+  double volume_ = 0, area_ = 0, V_ = 0, nufft_mass_ = 0;
+  int threads_ = 1;
+  // Grid parameters: n is fixed by σ (and a floor of 2·kMaxWidth cells), so the quadrature, which
+  // depends on n only through the cell size, can be planned before the width is chosen.
+  int n_ = 0;
+  double sigma_ = 0, scale_ = 0, kappa_ = 0;
+  int nb_ = 1;
+  std::size_t bins_ = 1;
+  // The quadrature plan (passes 0 and 1) for a share of the tolerance.
+  double quad_share_ = kQuadratureShare;
+  std::optional<DuffyRuleChooser> chooser_;
+  std::vector<std::uint16_t> split_;
+  std::vector<std::uint64_t> offset_;
+  std::size_t pieces_ = 0, M_ = 0;
+  std::vector<std::size_t> bin_start_;
+  std::vector<PieceRef> refs_;
+  std::vector<std::uint32_t> piece_points_;
+  SpreadJob job_;
+  bool private_grids_ = false;
+  int grid_count_ = 1;
+};
+
+}  // namespace chihat::spectrum_detail
