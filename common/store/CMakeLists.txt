@@ -2,6 +2,8 @@
 # incremental updates of a model's cached bands after an edit.
 add_library(chihat_store
   src/coefficient_cache.cpp
+  src/cache_disk_tier.cpp
+  src/cache_entry_file.cpp
   src/model_edit.cpp
 )
 add_library(chihat::store ALIAS chihat_store)
