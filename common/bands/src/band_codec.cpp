@@ -8,36 +8,12 @@
 #include <utility>
 
 #include "chihat/bands/bands.hpp"
+#include "chihat/base/byte_io.hpp"
 
 namespace chihat {
 
 namespace {
 
-// Bytes are assembled from the integer images of the values by shifts, so the layout is
-// little-endian on any host without a byte swap or an endianness test.
-template <class U>
-void put_le(char* out, U bits) {
-  for (std::size_t i = 0; i < sizeof(U); ++i) {
-    out[i] = static_cast<char>(static_cast<unsigned char>(bits >> (8 * i)));
-  }
-}
-
-template <class U>
-U get_le(const char* in) {
-  U bits = 0;
-  for (std::size_t i = 0; i < sizeof(U); ++i) {
-    bits |= static_cast<U>(static_cast<U>(static_cast<unsigned char>(in[i])) << (8 * i));
-  }
-  return bits;
-}
-
-void put_f64(char* out, double v) { put_le(out, std::bit_cast<std::uint64_t>(v)); }
-void put_f32(char* out, float v) { put_le(out, std::bit_cast<std::uint32_t>(v)); }
-double get_f64(const char* in) { return std::bit_cast<double>(get_le<std::uint64_t>(in)); }
-float get_f32(const char* in) { return std::bit_cast<float>(get_le<std::uint32_t>(in)); }
-std::int16_t get_i16(const char* in) {
-  return std::bit_cast<std::int16_t>(get_le<std::uint16_t>(in));
-}
 
 std::size_t value_bytes(BandEncoding encoding) {
   switch (encoding) {
@@ -105,8 +81,8 @@ Result<std::string> encode_band(std::span<const std::complex<double>> values,
   switch (encoding) {
     case BandEncoding::kFloat64:
       for (const auto& v : values) {
-        put_f64(p, v.real());
-        put_f64(p + 8, v.imag());
+        store_le(p, v.real());
+        store_le(p + 8, v.imag());
         p += 16;
       }
       break;
@@ -118,18 +94,18 @@ Result<std::string> encode_band(std::span<const std::complex<double>> values,
           return make_error(ErrorCode::kInvalidArgument, "encode band: value " + std::to_string(i) +
                                                              " exceeds the float32 range");
         }
-        put_f32(p, re);
-        put_f32(p + 4, im);
+        store_le(p, std::bit_cast<std::uint32_t>(re));
+        store_le(p + 4, std::bit_cast<std::uint32_t>(im));
         p += 8;
       }
       break;
     case BandEncoding::kQuantized16: {
       const double s = quantized16_scale(values);
-      put_f64(p, s);
+      store_le(p, s);
       p += kQuantized16HeaderBytes;
       for (const auto& v : values) {
-        put_le(p, std::bit_cast<std::uint16_t>(quantize(v.real(), s)));
-        put_le(p + 2, std::bit_cast<std::uint16_t>(quantize(v.imag(), s)));
+        store_le(p, std::bit_cast<std::uint16_t>(quantize(v.real(), s)));
+        store_le(p + 2, std::bit_cast<std::uint16_t>(quantize(v.imag(), s)));
         p += 4;
       }
       break;
@@ -144,7 +120,7 @@ Result<double> read_quantized16_scale(std::string_view payload, int band) {
                                              std::to_string(payload.size()) +
                                              " bytes has no 8-byte scale header");
   }
-  const double s = get_f64(payload.data());
+  const double s = load_le<double>(payload.data());
   if (!std::isfinite(s) || s < 0) {
     return make_error(ErrorCode::kParse,
                       band_prefix(band) + "quantized16 scale is not a finite non-negative number");
@@ -180,10 +156,12 @@ Result<std::vector<std::complex<double>>> decode_band(std::string_view payload,
   const char* p = payload.data();
   switch (encoding) {
     case BandEncoding::kFloat64:
-      for (std::size_t i = 0; i < count; ++i, p += 16) out[i] = {get_f64(p), get_f64(p + 8)};
+      for (std::size_t i = 0; i < count; ++i, p += 16) out[i] = {load_le<double>(p), load_le<double>(p + 8)};
       break;
     case BandEncoding::kFloat32:
-      for (std::size_t i = 0; i < count; ++i, p += 8) out[i] = {get_f32(p), get_f32(p + 4)};
+      for (std::size_t i = 0; i < count; ++i, p += 8) {
+        out[i] = {std::bit_cast<float>(load_le<std::uint32_t>(p)), std::bit_cast<float>(load_le<std::uint32_t>(p + 4))};
+      }
       break;
     case BandEncoding::kQuantized16: {
       auto scale = read_quantized16_scale(payload, band);
@@ -191,7 +169,7 @@ Result<std::vector<std::complex<double>>> decode_band(std::string_view payload,
       const double s = *scale;
       p += kQuantized16HeaderBytes;
       for (std::size_t i = 0; i < count; ++i, p += 4) {
-        const std::int16_t qr = get_i16(p), qi = get_i16(p + 2);
+        const std::int16_t qr = load_le<std::int16_t>(p), qi = load_le<std::int16_t>(p + 2);
         // The encoder never writes -32768 or a non-zero q under s = 0: such bytes are corrupt
         // or forged, and accepting them would decode values beyond the stated scale.
         if (qr == std::numeric_limits<std::int16_t>::min() ||

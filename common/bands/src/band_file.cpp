@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include "chihat/base/atomic_file.hpp"
+#include "chihat/base/byte_io.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/content_hash.hpp"
 
@@ -26,21 +27,6 @@ std::uint32_t file_code(BandEncoding encoding) {
   return 0;
 }
 
-void put_u32(std::string& out, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
-void put_u64(std::string& out, std::uint64_t v) {
-  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
-void put_f64(std::string& out, double v) { put_u64(out, std::bit_cast<std::uint64_t>(v)); }
-
-std::uint64_t get_le(std::string_view bytes, std::size_t offset, int size) {
-  std::uint64_t v = 0;
-  for (int i = 0; i < size; ++i) {
-    v |= static_cast<std::uint64_t>(static_cast<unsigned char>(bytes[offset + static_cast<std::size_t>(i)])) << (8 * i);
-  }
-  return v;
-}
 
 
 // Bytes of a file holding bands 0..count−1: O(count²) through cumulative_size, not a sum of
@@ -63,21 +49,21 @@ Result<std::string> encode_band_file(const ModelBands& bands, BandEncoding encod
   }
   out.reserve(total);
   out.append(kBandFileMagic);
-  put_u32(out, kBandFileVersion);
-  put_u32(out, file_code(encoding));
-  put_f64(out, bands.frame.centre().x);
-  put_f64(out, bands.frame.centre().y);
-  put_f64(out, bands.frame.centre().z);
-  put_f64(out, bands.frame.period());
-  put_u32(out, static_cast<std::uint32_t>(bands.band_count()));
-  put_u32(out, 0);
+  put_le(out, std::uint32_t{kBandFileVersion});
+  put_le(out, std::uint32_t{file_code(encoding)});
+  put_le(out, bands.frame.centre().x);
+  put_le(out, bands.frame.centre().y);
+  put_le(out, bands.frame.centre().z);
+  put_le(out, bands.frame.period());
+  put_le(out, static_cast<std::uint32_t>(bands.band_count()));
+  put_le(out, std::uint32_t{0});
   for (int b = 0; b < bands.band_count(); ++b) {
     const auto& values = bands.bands[static_cast<std::size_t>(b)];
     auto payload = encode_band(values, encoding);
     if (!payload) return make_error(payload.error().code, "band " + std::to_string(b) + ": " + payload.error().message);
-    put_u32(out, static_cast<std::uint32_t>(b));
-    put_u32(out, static_cast<std::uint32_t>(values.size()));
-    put_u64(out, payload->size());
+    put_le(out, static_cast<std::uint32_t>(b));
+    put_le(out, static_cast<std::uint32_t>(values.size()));
+    put_le(out, std::uint64_t{payload->size()});
     out.append(*payload);
   }
   const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(out.data(), out.size())));
@@ -98,28 +84,28 @@ Result<ModelBands> decode_band_file(std::string_view bytes, std::string_view nam
   if (bytes.substr(0, kBandFileMagic.size()) != kBandFileMagic) {
     return parse_error("not a chihat band file (no CHIHATBF magic)");
   }
-  const auto version = static_cast<std::uint32_t>(get_le(bytes, 8, 4));
+  const auto version = load_le<std::uint32_t>(bytes.data() + 8);
   if (version != kBandFileVersion) {
     return parse_error("format version " + std::to_string(version) + ", this build reads version " +
                        std::to_string(kBandFileVersion));
   }
-  const auto code = static_cast<std::uint32_t>(get_le(bytes, 12, 4));
+  const auto code = load_le<std::uint32_t>(bytes.data() + 12);
   if (code > 2) return parse_error("offset 12: unknown encoding " + std::to_string(code));
   const BandEncoding encoding = code == 0 ? BandEncoding::kFloat64
                                           : (code == 1 ? BandEncoding::kFloat32 : BandEncoding::kQuantized16);
-  const Vec3 centre{std::bit_cast<double>(get_le(bytes, 16, 8)), std::bit_cast<double>(get_le(bytes, 24, 8)),
-                    std::bit_cast<double>(get_le(bytes, 32, 8))};
-  const double period = std::bit_cast<double>(get_le(bytes, 40, 8));
+  const Vec3 centre{load_le<double>(bytes.data() + 16), load_le<double>(bytes.data() + 24),
+                    load_le<double>(bytes.data() + 32)};
+  const double period = load_le<double>(bytes.data() + 40);
   auto frame = ModelFrame::from(centre, period);
   if (!frame || !std::isfinite(centre.x) || !std::isfinite(centre.y) || !std::isfinite(centre.z)) {
     return parse_error("offset 16: invalid frame (centre must be finite, period positive and finite)");
   }
-  const auto count = static_cast<std::uint32_t>(get_le(bytes, 48, 4));
+  const auto count = load_le<std::uint32_t>(bytes.data() + 48);
   if (count == 0 || count > static_cast<std::uint32_t>(kMaxSupportedBand) + 1) {
     return parse_error("offset 48: band count " + std::to_string(count) + ", expected 1.." +
                        std::to_string(kMaxSupportedBand + 1));
   }
-  if (get_le(bytes, 52, 4) != 0) return parse_error("offset 52: reserved field is not 0");
+  if (load_le<std::uint32_t>(bytes.data() + 52) != 0) return parse_error("offset 52: reserved field is not 0");
   // The whole size is known from the header: refuse a mismatch before allocating anything.
   const std::size_t expected = file_size_for(encoding, static_cast<int>(count));
   if (bytes.size() != expected) {
@@ -132,9 +118,9 @@ Result<ModelBands> decode_band_file(std::string_view bytes, std::string_view nam
   std::size_t offset = kBandFileHeaderBytes;
   for (int b = 0; b < static_cast<int>(count); ++b) {
     const std::string where = "band " + std::to_string(b) + " header at offset " + std::to_string(offset) + ": ";
-    const auto index = get_le(bytes, offset, 4);
-    const auto values = get_le(bytes, offset + 4, 4);
-    const auto payload_bytes = get_le(bytes, offset + 8, 8);
+    const std::uint64_t index = load_le<std::uint32_t>(bytes.data() + offset);
+    const std::uint64_t values = load_le<std::uint32_t>(bytes.data() + offset + 4);
+    const auto payload_bytes = load_le<std::uint64_t>(bytes.data() + offset + 8);
     if (index != static_cast<std::uint64_t>(b)) return parse_error(where + "band index " + std::to_string(index));
     if (values != band_size(b)) {
       return parse_error(where + "value count " + std::to_string(values) + ", expected " + std::to_string(band_size(b)));
