@@ -1,6 +1,7 @@
 # chihat::mesh — triangle meshes: reading and writing files, validation as a solid, edits,
 # selections of triangles, content hashes, distances between meshes.
-add_library(chihat_mesh
+chihat_core_library(mesh
+  SOURCES
   src/mesh.cpp
   src/mesh_io.cpp
   src/mesh_check.cpp
@@ -9,7 +10,5 @@ add_library(chihat_mesh
   src/selection.cpp
   src/selection_text.cpp
   src/content_hash.cpp
+  PUBLIC chihat::base TBB::tbb
 )
-add_library(chihat::mesh ALIAS chihat_mesh)
-target_include_directories(chihat_mesh PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(chihat_mesh PUBLIC chihat::base TBB::tbb PRIVATE chihat::warnings)
