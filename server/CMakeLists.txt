@@ -28,7 +28,7 @@ add_library(chihat_server_net STATIC
 add_library(chihat::server_net ALIAS chihat_server_net)
 target_link_libraries(chihat_server_net PUBLIC chihat::server_core PRIVATE spdlog::spdlog chihat::warnings)
 
-add_executable(chihat-server main.cpp)
+add_executable(chihat-server main.cpp config_file.cpp)
 target_link_libraries(chihat-server PRIVATE chihat::server_net spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json
                                             chihat::warnings)
 target_compile_definitions(chihat-server PRIVATE CHIHAT_VERSION="${PROJECT_VERSION}")

@@ -7,13 +7,14 @@
 #include <iostream>
 #include <sstream>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "config_file.hpp"
 #include "core/limits.hpp"
 #include "core/service.hpp"
 #include "net/server.hpp"
@@ -22,40 +23,6 @@ namespace {
 
 using namespace chihat;
 using namespace chihat::server;
-
-// Config files are key = value lines (CLI11's INI/TOML reader) or, when the first
-// non-blank character is '{', a flat JSON object with the same keys as the long flags.
-class JsonOrKeyValueConfig : public CLI::ConfigBase {
- public:
-  std::vector<CLI::ConfigItem> from_config(std::istream& input) const override {
-    std::string text((std::istreambuf_iterator<char>(input)), std::istreambuf_iterator<char>());
-    const auto first = text.find_first_not_of(" \t\r\n");
-    if (first == std::string::npos || text[first] != '{') {
-      std::istringstream again(text);
-      return CLI::ConfigBase::from_config(again);
-    }
-    const nlohmann::json doc = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-    if (doc.is_discarded() || !doc.is_object()) throw CLI::ParseError("config file: not a valid JSON object", 2);
-    std::vector<CLI::ConfigItem> config_items;
-    auto scalar = [](const nlohmann::json& v) {
-      if (v.is_string()) return v.get<std::string>();
-      if (v.is_boolean()) return std::string(v.get<bool>() ? "true" : "false");
-      if (v.is_number() || v.is_null()) return v.dump();
-      throw CLI::ParseError("config file: values must be strings, numbers, booleans or arrays of them", 2);
-    };
-    for (const auto& [key, value] : doc.items()) {
-      CLI::ConfigItem item;
-      item.name = key;
-      if (value.is_array()) {
-        for (const auto& v : value) item.inputs.push_back(scalar(v));
-      } else {
-        item.inputs.push_back(scalar(value));
-      }
-      config_items.push_back(std::move(item));
-    }
-    return config_items;
-  }
-};
 
 std::string trim(std::string s) {
   const auto begin = s.find_first_not_of(" \t\r\n");
@@ -81,14 +48,8 @@ std::chrono::milliseconds seconds(double s) {
   return std::chrono::milliseconds(static_cast<long long>(s * 1000));
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  CLI::App app{"chihat-server: streams solids as their exact Fourier coefficients, band by band"};
-  app.set_version_flag("--version", std::string("chihat-server ") + CHIHAT_VERSION);
-  app.config_formatter(std::make_shared<JsonOrKeyValueConfig>());
-  app.set_config("--config", "", "Config file: key = value lines or a JSON object (keys = long flag names); flags override it");
-
+// Every flag of chihat-server, with its default.
+struct ServerFlags {
   std::string models_dir, cache_dir, listen = "127.0.0.1", token, token_file, log_level = "info";
   std::uint64_t memory_budget = std::uint64_t{512} << 20, disk_budget = std::uint64_t{4} << 30;
   int port = 8080, workers = 0, io_threads = 1;
@@ -97,27 +58,33 @@ int main(int argc, char** argv) {
   double send_stall_s = std::chrono::duration<double>(limits.send_stall_timeout).count();
   double shutdown_s = std::chrono::duration<double>(limits.shutdown_timeout).count();
   double idle_s = std::chrono::duration<double>(limits.websocket_idle_timeout).count();
+};
 
-  app.add_option("--models", models_dir, "Directory of meshes (OBJ/OFF/PLY/STL); each valid one is a model, id = file stem")
+void add_service_flags(CLI::App& app, ServerFlags& f) {
+  app.add_option("--models", f.models_dir, "Directory of meshes (OBJ/OFF/PLY/STL); each valid one is a model, id = file stem")
       ->check(CLI::ExistingDirectory);
-  app.add_option("--cache-dir", cache_dir, "Directory for computed bands (kept across restarts); none: memory only");
-  app.add_option("--memory-budget", memory_budget, "In-memory band cache budget")
+  app.add_option("--cache-dir", f.cache_dir, "Directory for computed bands (kept across restarts); none: memory only");
+  app.add_option("--memory-budget", f.memory_budget, "In-memory band cache budget")
       ->transform(CLI::AsSizeValue(false))
       ->capture_default_str();
-  app.add_option("--disk-budget", disk_budget, "Disk band cache budget")
+  app.add_option("--disk-budget", f.disk_budget, "Disk band cache budget")
       ->transform(CLI::AsSizeValue(false))
       ->capture_default_str();
-  app.add_option("--listen", listen, "Address to listen on")->capture_default_str();
-  app.add_option("--port", port, "Port; 0 picks a free one (printed)")->check(CLI::Range(0, 65535))->capture_default_str();
-  app.add_option("--token", token, "Bearer token for PUT/PATCH/DELETE (prefer --token-file or $CHIHAT_TOKEN)")
+  app.add_option("--listen", f.listen, "Address to listen on")->capture_default_str();
+  app.add_option("--port", f.port, "Port; 0 picks a free one (printed)")->check(CLI::Range(0, 65535))->capture_default_str();
+  app.add_option("--token", f.token, "Bearer token for PUT/PATCH/DELETE (prefer --token-file or $CHIHAT_TOKEN)")
       ->envname("CHIHAT_TOKEN");
-  app.add_option("--token-file", token_file, "File holding the bearer token")->check(CLI::ExistingFile);
-  app.add_option("--workers", workers, "Computation threads (0: one per core)")->check(CLI::Range(0, 1024))->capture_default_str();
-  app.add_option("--io-threads", io_threads, "Network threads")->check(CLI::Range(1, 64))->capture_default_str();
-  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")
+  app.add_option("--token-file", f.token_file, "File holding the bearer token")->check(CLI::ExistingFile);
+  app.add_option("--workers", f.workers, "Computation threads (0: one per core)")->check(CLI::Range(0, 1024))->capture_default_str();
+  app.add_option("--io-threads", f.io_threads, "Network threads")->check(CLI::Range(1, 64))->capture_default_str();
+  app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error or off")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
       ->capture_default_str();
-  app.add_option("--cors-origin", cors_origins, "Allowed browser Origin (repeatable; * for any)");
+  app.add_option("--cors-origin", f.cors_origins, "Allowed browser Origin (repeatable; * for any)");
+}
+
+void add_limit_flags(CLI::App& app, ServerFlags& f) {
+  ServerLimits& limits = f.limits;
   auto* g = app.add_option_group("Limits");
   g->add_option("--max-band", limits.max_band, "Largest band index served")
       ->check(CLI::Range(0, chihat::kMaxSupportedBand))
@@ -158,16 +125,69 @@ int main(int argc, char** argv) {
   g->add_option("--max-stream-rate", limits.max_stream_bytes_per_second, "Payload bytes/s cap per stream (0: none)")
       ->transform(CLI::AsSizeValue(false))
       ->capture_default_str();
-  g->add_option("--send-stall-timeout", send_stall_s, "Seconds a write may make no progress before the client is dropped")
+  g->add_option("--send-stall-timeout", f.send_stall_s, "Seconds a write may make no progress before the client is dropped")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  g->add_option("--idle-timeout", idle_s, "Seconds without a frame from a WebSocket client")
+  g->add_option("--idle-timeout", f.idle_s, "Seconds without a frame from a WebSocket client")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  g->add_option("--shutdown-timeout", shutdown_s, "Seconds to drain connections on SIGTERM")
+  g->add_option("--shutdown-timeout", f.shutdown_s, "Seconds to drain connections on SIGTERM")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+}
 
+// The service's options from the parsed flags; a usage problem (exit 2) as text otherwise.
+std::variant<ServiceOptions, std::string> service_options(ServerFlags& f) {
+  f.limits.send_stall_timeout = seconds(f.send_stall_s);
+  f.limits.shutdown_timeout = seconds(f.shutdown_s);
+  f.limits.websocket_idle_timeout = seconds(f.idle_s);
+  if (const std::string problem = check_limits(f.limits); !problem.empty()) return problem;
+  ServiceOptions options;
+  options.limits = f.limits;
+  options.workers = f.workers;
+  options.cors_origins = f.cors_origins;
+  options.server_name = std::string("chihat/") + CHIHAT_VERSION;
+  options.cache.memory_budget_bytes = static_cast<std::size_t>(f.memory_budget);
+  options.cache.disk_budget_bytes = f.disk_budget;
+  options.cache.disk_directory = f.cache_dir;
+  std::string token = f.token;
+  if (!f.token_file.empty()) {
+    std::ifstream in(f.token_file);
+    std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    token = trim(content);
+    if (token.empty()) return "token file " + f.token_file + " is empty";
+  }
+  if (!token.empty()) options.write_tokens.push_back(token);
+  return options;
+}
+
+// Every valid mesh of --models into the catalog; the others are logged and skipped.
+void load_models(Service& service, const ServerFlags& f) {
+  const ServerLimits& limits = f.limits;
+  MeshLimits mesh_limits;
+  mesh_limits.max_triangles = limits.max_triangles_per_model;
+  mesh_limits.max_vertices = 3 * limits.max_triangles_per_model;
+  const auto load = load_model_directory(f.models_dir, mesh_limits, service.cache(), limits.max_band);
+  for (const auto& skipped : load.skipped) spdlog::warn("skipping {}: {}", skipped.path.string(), skipped.reason);
+  for (const auto& model : load.models) {
+    spdlog::info("model {}: {} triangles, {} vertices, volume {:.6g}, {} band(s) cached ({})", model->id,
+                 model->stats.triangles, model->stats.vertices, model->stats.volume,
+                 model->availability->available(), model->name);
+    service.catalog().put(model);
+  }
+  spdlog::info("{} model(s) from {}", load.models.size(), f.models_dir);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"chihat-server: streams solids as their exact Fourier coefficients, band by band"};
+  app.set_version_flag("--version", std::string("chihat-server ") + CHIHAT_VERSION);
+  app.config_formatter(std::make_shared<JsonOrKeyValueConfig>());
+  app.set_config("--config", "", "Config file: key = value lines or a JSON object (keys = long flag names); flags override it");
+  ServerFlags flags;
+  add_service_flags(app, flags);
+  add_limit_flags(app, flags);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -178,68 +198,32 @@ int main(int argc, char** argv) {
   auto logger = spdlog::stderr_color_mt("chihat");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%^%l%$] %v");
-  spdlog::set_level(spdlog::level::from_str(log_level));
+  spdlog::set_level(spdlog::level::from_str(flags.log_level));
 
-  limits.send_stall_timeout = seconds(send_stall_s);
-  limits.shutdown_timeout = seconds(shutdown_s);
-  limits.websocket_idle_timeout = seconds(idle_s);
-  if (const std::string problem = check_limits(limits); !problem.empty()) {
-    std::fprintf(stderr, "chihat-server: %s\n", problem.c_str());
+  auto options = service_options(flags);
+  if (const auto* problem = std::get_if<std::string>(&options)) {
+    std::fprintf(stderr, "chihat-server: %s\n", problem->c_str());
     return 2;
   }
-
-  ServiceOptions options;
-  options.limits = limits;
-  options.workers = workers;
-  options.cors_origins = cors_origins;
-  options.server_name = std::string("chihat/") + CHIHAT_VERSION;
-  options.cache.memory_budget_bytes = static_cast<std::size_t>(memory_budget);
-  options.cache.disk_budget_bytes = disk_budget;
-  options.cache.disk_directory = cache_dir;
-  if (!token_file.empty()) {
-    std::ifstream in(token_file);
-    std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    token = trim(content);
-    if (token.empty()) {
-      std::fprintf(stderr, "chihat-server: token file %s is empty\n", token_file.c_str());
-      return 2;
-    }
-  }
-  if (!token.empty()) options.write_tokens.push_back(token);
-
-  Service service(std::move(options), [](LogLevel level, std::string_view message) {
+  Service service(std::move(std::get<ServiceOptions>(options)), [](LogLevel level, std::string_view message) {
     spdlog::log(to_spdlog(level), "{}", message);
   });
-
-  if (!models_dir.empty()) {
-    MeshLimits mesh_limits;
-    mesh_limits.max_triangles = limits.max_triangles_per_model;
-    mesh_limits.max_vertices = 3 * limits.max_triangles_per_model;
-    const auto load = load_model_directory(models_dir, mesh_limits, service.cache(), limits.max_band);
-    for (const auto& skipped : load.skipped) spdlog::warn("skipping {}: {}", skipped.path.string(), skipped.reason);
-    for (const auto& model : load.models) {
-      spdlog::info("model {}: {} triangles, {} vertices, volume {:.6g}, {} band(s) cached ({})", model->id,
-                   model->stats.triangles, model->stats.vertices, model->stats.volume,
-                   model->availability->available(), model->name);
-      service.catalog().put(model);
-    }
-    spdlog::info("{} model(s) from {}", load.models.size(), models_dir);
-  }
-  spdlog::info("{} computation thread(s), {} network thread(s), writing {}", service.pool().workers(), io_threads,
+  if (!flags.models_dir.empty()) load_models(service, flags);
+  spdlog::info("{} computation thread(s), {} network thread(s), writing {}", service.pool().workers(), flags.io_threads,
                service.writing_enabled() ? "enabled (bearer token)" : "disabled");
 
   ListenOptions listen_options;
-  listen_options.address = listen;
-  listen_options.port = static_cast<std::uint16_t>(port);
-  listen_options.io_threads = io_threads;
+  listen_options.address = flags.listen;
+  listen_options.port = static_cast<std::uint16_t>(flags.port);
+  listen_options.io_threads = flags.io_threads;
   Server server(service, listen_options);
   if (auto started = server.start(); !started) {
     spdlog::error("{}", started.error().message);
     return 1;
   }
-  const bool v6 = listen.find(':') != std::string::npos;
+  const bool v6 = flags.listen.find(':') != std::string::npos;
   const std::string url =
-      "http://" + (v6 ? "[" + listen + "]" : listen) + ":" + std::to_string(server.port());
+      "http://" + (v6 ? "[" + flags.listen + "]" : flags.listen) + ":" + std::to_string(server.port());
   spdlog::info("listening on {} (WebSocket {}/v1/stream)", url, "ws" + url.substr(4));
   // The one line on stdout, for scripts and tests that start the server on port 0.
   std::printf("listening on %s\n", url.c_str());
