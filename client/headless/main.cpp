@@ -79,12 +79,7 @@ void emit_error(bool json, const StreamSnapshot& s) {
   }
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  Args a;
-  CLI::App app{"chihat-client: stream a model's coefficient bands from chihat-server and write its levels of detail"};
-  app.set_version_flag("--version", std::string(CHIHAT_VERSION));
+void add_options(CLI::App& app, Args& a) {
   app.add_option("URL", a.url, "Server base: ws://HOST:PORT or http://HOST:PORT")->required();
   app.add_option("MODEL", a.model, "Model id on the server")->required();
   app.add_option("--bands", a.bands, "Band range A:B (inclusive), A: (to the model's max band) or B (0..B)")
@@ -120,6 +115,64 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.1, 86400.0))
       ->capture_default_str();
   app.add_option("--rate", a.rate, "Payload bytes per second asked of the server (0: unlimited)")->capture_default_str();
+}
+
+// One line (text or JSON) for a level written.
+void report_level(bool json, int band, std::size_t coefficients, const StreamSnapshot& s, double ready, double seconds,
+                  const Reconstruction& level, const std::string& file) {
+  if (json) {
+    nlohmann::json j = {{"event", "level"},
+                        {"band", band},
+                        {"coefficients", coefficients},
+                        {"bytes_received", s.bytes_received},
+                        {"payload_bytes", s.payload_bytes},
+                        {"seconds_since_connect", ready},
+                        {"reconstruction_seconds", seconds},
+                        {"fft_seconds", level.timings.fft_seconds},
+                        {"window_seconds", level.timings.window_seconds},
+                        {"isosurface_seconds", level.isosurface.seconds},
+                        {"grid", level.timings.grid},
+                        {"triangles", level.mesh.triangles.size()},
+                        {"vertices", level.mesh.vertices.size()},
+                        {"received_band", s.complete_band},
+                        {"reconnects", s.reconnects},
+                        {"file", file}};
+    std::cout << j.dump() << std::endl;
+  } else {
+    std::printf("band %3d: %8zu coefficients, %10llu bytes received, %8.3f s since connect, reconstruction %.3f s "
+                "(fft %.3f, window %.3f, isosurface %.3f), %zu triangles%s%s\n",
+                band, coefficients, static_cast<unsigned long long>(s.bytes_received), ready,
+                seconds, level.timings.fft_seconds, level.timings.window_seconds, level.isosurface.seconds,
+                level.mesh.triangles.size(), file.empty() ? "" : " -> ", file.c_str());
+    if (level.mesh.triangles.empty()) std::printf("          (empty: the band-limited indicator stays below 1/2)\n");
+    std::fflush(stdout);
+  }
+}
+
+void report_complete(bool json, const StreamSnapshot& s, int levels_written, double total) {
+  if (json) {
+    nlohmann::json j = {{"event", "complete"},        {"bands", {s.bands.first, s.bands.last}},
+                        {"levels", levels_written},    {"coefficients", s.coefficients},
+                        {"bytes_received", s.bytes_received}, {"payload_bytes", s.payload_bytes},
+                        {"seconds_since_connect", total}, {"stream_seconds", s.seconds_since_connect},
+                        {"reconnects", s.reconnects},
+                        {"first_band_seconds", s.first_band_seconds.value_or(-1.0)}};
+    std::cout << j.dump() << std::endl;
+  } else {
+    std::printf("complete: bands %d..%d, %zu coefficients, %llu bytes in %.3f s (stream %.3f s), %d levels, "
+                "%d reconnects\n",
+                s.bands.first, s.bands.last, s.coefficients, static_cast<unsigned long long>(s.bytes_received), total,
+                s.seconds_since_connect, levels_written, s.reconnects);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Args a;
+  CLI::App app{"chihat-client: stream a model's coefficient bands from chihat-server and write its levels of detail"};
+  app.set_version_flag("--version", std::string(CHIHAT_VERSION));
+  add_options(app, a);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -232,51 +285,12 @@ int main(int argc, char** argv) {
     ++levels_written;
     const double ready = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::size_t coefficients = cumulative_size(band) - cumulative_size(s.bands.first - 1);
-    if (a.json) {
-      nlohmann::json j = {{"event", "level"},
-                          {"band", band},
-                          {"coefficients", coefficients},
-                          {"bytes_received", s.bytes_received},
-                          {"payload_bytes", s.payload_bytes},
-                          {"seconds_since_connect", ready},
-                          {"reconstruction_seconds", seconds},
-                          {"fft_seconds", level->timings.fft_seconds},
-                          {"window_seconds", level->timings.window_seconds},
-                          {"isosurface_seconds", level->isosurface.seconds},
-                          {"grid", level->timings.grid},
-                          {"triangles", level->mesh.triangles.size()},
-                          {"vertices", level->mesh.vertices.size()},
-                          {"received_band", s.complete_band},
-                          {"reconnects", s.reconnects},
-                          {"file", file}};
-      std::cout << j.dump() << std::endl;
-    } else {
-      std::printf("band %3d: %8zu coefficients, %10llu bytes received, %8.3f s since connect, reconstruction %.3f s "
-                  "(fft %.3f, window %.3f, isosurface %.3f), %zu triangles%s%s\n",
-                  band, coefficients, static_cast<unsigned long long>(s.bytes_received), ready,
-                  seconds, level->timings.fft_seconds, level->timings.window_seconds, level->isosurface.seconds,
-                  level->mesh.triangles.size(), file.empty() ? "" : " -> ", file.c_str());
-      if (level->mesh.triangles.empty()) std::printf("          (empty: the band-limited indicator stays below 1/2)\n");
-      std::fflush(stdout);
-    }
+    report_level(a.json, band, coefficients, s, ready, seconds, *level, file);
     if (finished && scheduler->finished()) break;
   }
   const StreamSnapshot s = client.snapshot();
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (a.json) {
-    nlohmann::json j = {{"event", "complete"},        {"bands", {s.bands.first, s.bands.last}},
-                        {"levels", levels_written},    {"coefficients", s.coefficients},
-                        {"bytes_received", s.bytes_received}, {"payload_bytes", s.payload_bytes},
-                        {"seconds_since_connect", total}, {"stream_seconds", s.seconds_since_connect},
-                        {"reconnects", s.reconnects},
-                        {"first_band_seconds", s.first_band_seconds.value_or(-1.0)}};
-    std::cout << j.dump() << std::endl;
-  } else {
-    std::printf("complete: bands %d..%d, %zu coefficients, %llu bytes in %.3f s (stream %.3f s), %d levels, "
-                "%d reconnects\n",
-                s.bands.first, s.bands.last, s.coefficients, static_cast<unsigned long long>(s.bytes_received), total,
-                s.seconds_since_connect, levels_written, s.reconnects);
-  }
+  report_complete(a.json, s, levels_written, total);
   client.stop();
   return 0;
 }
