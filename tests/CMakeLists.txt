@@ -54,3 +54,9 @@ endif()
 # common/ knows nothing of the network side, server/ and client/ never include each other.
 add_test(NAME LayeringCheck.IncludeOrder
          COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layering/check_include_order.cmake)
+# The check itself must find an upward include and a server -> client include in a fixture tree.
+add_test(NAME LayeringCheck.CatchesUpwardInclude
+         COMMAND ${CMAKE_COMMAND} -DROOT=${CMAKE_CURRENT_SOURCE_DIR}/layering/upward_include -DMIN_FILES=2
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/layering/check_include_order.cmake)
+set_tests_properties(LayeringCheck.CatchesUpwardInclude PROPERTIES
+  PASS_REGULAR_EXPRESSION "upward.cpp: #include \"chihat/mesh/mesh.hpp\": common/base may include only.*client_include.cpp: #include \"chihat/client/stream_client.hpp\": server includes the client")

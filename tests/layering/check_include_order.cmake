@@ -6,6 +6,7 @@
 #   - common/ includes anything of the network side (server, client, proto, Asio, Beast);
 #   - server/ includes client/ headers, or client/ includes server/ headers.
 # Run by ctest (LayeringCheck.IncludeOrder): cmake -DROOT=<repo> -P check_include_order.cmake
+# (LayeringCheck.CatchesUpwardInclude runs it on the fixture tree upward_include/, which must fail).
 # The per-folder include roots make most such includes fail to compile as well; this check also
 # catches those that compile by accident (a header reachable through a transitive dependency).
 cmake_minimum_required(VERSION 3.25)
@@ -91,7 +92,10 @@ foreach(e IN LISTS entries)
   endif()
 endforeach()
 
-if(checked LESS 50)
+if(NOT DEFINED MIN_FILES)
+  set(MIN_FILES 50)
+endif()
+if(checked LESS MIN_FILES)
   message(FATAL_ERROR "include order: only ${checked} files found under ${ROOT}: wrong ROOT?")
 endif()
 if(violations)
