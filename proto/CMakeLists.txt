@@ -15,3 +15,5 @@ protobuf_generate(
 target_include_directories(chihat_proto SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(chihat_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(chihat_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_subdirectory(wire)

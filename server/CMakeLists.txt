@@ -3,22 +3,28 @@
 #   chihat::server_net   Beast listener and sessions, shutdown; the only layer with sockets
 #   chihat-server        the executable (flags, config file, logging)
 # Beast is header-only and slow to compile: it is included by as few translation units as
-# possible (core/http_api.cpp for the message types, the three net/*.cpp for the sessions).
+# possible (core/http_*.cpp for the message types, the three net/*.cpp for the sessions).
 add_library(chihat_server_core STATIC
   core/catalog.cpp
   core/compute_pool.cpp
   core/rate_limiter.cpp
   core/metrics.cpp
-  core/wire.cpp
+  core/model_wire.cpp
   core/band_formats.cpp
   core/service.cpp
+  core/http_query.cpp
+  core/http_response.cpp
+  core/http_models.cpp
+  core/http_bands.cpp
+  core/http_writes.cpp
+  core/http_reconstruction.cpp
   core/http_api.cpp
 )
 add_library(chihat::server_core ALIAS chihat_server_core)
 target_include_directories(chihat_server_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(chihat_server_core
-  PUBLIC chihat::common chihat::proto Boost::headers TBB::tbb Threads::Threads
-  PRIVATE nlohmann_json::nlohmann_json chihat::warnings)
+  PUBLIC chihat::common chihat::proto chihat::wire Boost::headers TBB::tbb Threads::Threads
+  PRIVATE chihat::boost_url nlohmann_json::nlohmann_json chihat::warnings)
 
 add_library(chihat_server_net STATIC
   net/server.cpp

@@ -15,6 +15,7 @@ add_executable(chihat_tests
   common/exact/exact_frame_engine_test.cpp
   common/bands/bands_test.cpp
   proto/proto_test.cpp
+  proto/wire_test.cpp
   common/mesh/selection_test.cpp
   common/store/coefficient_cache_test.cpp
   common/store/mesh_edit_test.cpp
@@ -26,7 +27,7 @@ add_executable(chihat_tests
   common/spectrum/spectrum_engine_test.cpp
   fuzz/fuzz_regression_test.cpp
 )
-target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
+target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto chihat::wire GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
 target_include_directories(chihat_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"

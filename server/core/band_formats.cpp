@@ -1,14 +1,14 @@
 #include "core/band_formats.hpp"
 
+#include <bit>
 #include <cstdint>
-#include <cstring>
 
-#include <google/protobuf/io/coded_stream.h>
-#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <nlohmann/json.hpp>
 
 #include "chihat/bands/bands.hpp"
-#include "core/wire.hpp"
+#include "chihat/base/byte_io.hpp"
+#include "chihat/v1/chihat.pb.h"
+#include "chihat/wire/band.hpp"
 
 namespace chihat::server {
 
@@ -47,21 +47,12 @@ Result<std::vector<std::complex<double>>> wire_values(const BandValues& band, Ba
 }
 
 Result<std::string> render_protobuf(const BandSet& set) {
-  std::string out;
-  {
-    google::protobuf::io::StringOutputStream raw(&out);
-    google::protobuf::io::CodedOutputStream coded(&raw);
-    for (const BandPtr& band : set.bands) {
-      v1::Band message;
-      auto filled = fill_band(*band, set.encoding, set.model_id, set.selection_hash, 0, message);
-      if (!filled) return filled.error();
-      // Field 1, wire type 2 (length-delimited): what `repeated Band bands = 1` serializes to.
-      coded.WriteTag((1u << 3) | 2u);
-      coded.WriteVarint64(message.ByteSizeLong());
-      message.SerializeWithCachedSizes(&coded);
-    }
+  v1::BandList list;
+  for (const BandPtr& band : set.bands) {
+    auto filled = wire::fill_band(*band, set.encoding, set.model_id, set.selection_hash, 0, *list.add_bands());
+    if (!filled) return filled.error();
   }
-  return out;
+  return list.SerializeAsString();
 }
 
 Result<std::string> render_json(const BandSet& set) {
@@ -91,22 +82,6 @@ Result<std::string> render_json(const BandSet& set) {
   return doc.dump();
 }
 
-void put_le32(std::string& out, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
-}
-
-void put_le_double(std::string& out, double v) {
-  std::uint64_t bits;
-  std::memcpy(&bits, &v, sizeof bits);
-  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((bits >> (8 * i)) & 0xFF));
-}
-
-void put_le_float(std::string& out, float v) {
-  std::uint32_t bits;
-  std::memcpy(&bits, &v, sizeof bits);
-  put_le32(out, bits);
-}
-
 Result<std::string> render_npy(const BandSet& set) {
   std::size_t rows = 0;
   for (const BandPtr& band : set.bands) rows += band->values.size();
@@ -118,15 +93,15 @@ Result<std::string> render_npy(const BandSet& set) {
     if (!values) return values.error();
     const std::vector<Wavenumber> ks = band_wavenumbers(band->band);
     for (std::size_t i = 0; i < ks.size() && i < values->size(); ++i) {
-      put_le32(out, static_cast<std::uint32_t>(band->band));
-      for (int c = 0; c < 3; ++c) put_le32(out, static_cast<std::uint32_t>(ks[i][static_cast<std::size_t>(c)]));
+      put_le(out, static_cast<std::int32_t>(band->band));
+      for (const int component : ks[i]) put_le(out, static_cast<std::int32_t>(component));
       if (set.encoding == BandEncoding::kFloat32) {
         // Exact: float32 decoded values are floats widened to double.
-        put_le_float(out, static_cast<float>((*values)[i].real()));
-        put_le_float(out, static_cast<float>((*values)[i].imag()));
+        put_le(out, std::bit_cast<std::uint32_t>(static_cast<float>((*values)[i].real())));
+        put_le(out, std::bit_cast<std::uint32_t>(static_cast<float>((*values)[i].imag())));
       } else {
-        put_le_double(out, (*values)[i].real());
-        put_le_double(out, (*values)[i].imag());
+        put_le(out, (*values)[i].real());
+        put_le(out, (*values)[i].imag());
       }
     }
   }
@@ -144,8 +119,7 @@ std::string npy_header(std::size_t rows, BandEncoding encoding) {
   dict.append((64 - unpadded % 64) % 64, ' ');
   dict.push_back('\n');
   std::string out("\x93NUMPY\x01\x00", 8);
-  out.push_back(static_cast<char>(dict.size() & 0xFF));
-  out.push_back(static_cast<char>((dict.size() >> 8) & 0xFF));
+  put_le(out, static_cast<std::uint16_t>(dict.size()));  // a header below 64 KiB by construction
   out += dict;
   return out;
 }

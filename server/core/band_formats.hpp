@@ -3,10 +3,8 @@
 // numbers: the values a client decodes from the requested encoding's payload (float64: exact;
 // float32 and quantized16: the rounded values), in canonical band order.
 //
-//  protobuf  application/protobuf: the bytes of `message BandList { repeated chihat.v1.Band
-//            bands = 1; }` — a sequence of (0x0A, varint length, serialized Band) — with
-//            stream_id 0. (No BandList message exists in chihat.proto yet; any message with
-//            `repeated Band ... = 1` parses these bytes.)
+//  protobuf  application/protobuf: a serialized chihat.v1.BandList (chihat.proto), the bands
+//            in increasing order, each with stream_id 0.
 //  json      application/json: {"model_id", "selection_hash", "encoding", "from", "to",
 //            "bands": [{"band", "count", "scale", "values": [{"k": [kx, ky, kz], "re", "im"}]}]}
 //            with shortest round-trip doubles.

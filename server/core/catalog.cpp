@@ -10,13 +10,6 @@
 
 namespace chihat::server {
 
-bool is_valid_model_id(std::string_view id) {
-  if (id.empty() || id.size() > static_cast<std::size_t>(kMaxModelIdLength)) return false;
-  return std::all_of(id.begin(), id.end(), [](char c) {
-    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
-  });
-}
-
 BandAvailability::BandAvailability(int max_band) : ready_(static_cast<std::size_t>(std::max(max_band, 0) + 1)) {}
 
 void BandAvailability::mark(int band) {
@@ -119,7 +112,7 @@ DirectoryLoad load_model_directory(const std::filesystem::path& directory, const
   std::map<std::string, std::filesystem::path> seen;
   for (const auto& path : files) {
     const std::string id = path.stem().string();
-    if (!is_valid_model_id(id)) {
+    if (!wire::is_valid_model_id(id)) {
       out.skipped.push_back({path, "file stem is not a valid model id ([A-Za-z0-9_-]{1,64})"});
       continue;
     }

@@ -5,7 +5,7 @@
 // band availability counter; the catalog hands out shared_ptr<const Model>, so a stream keeps
 // serving the content it started with while an upload replaces or deletes the id.
 //
-// Model ids are [A-Za-z0-9_-]{1,64}: they appear in URLs, file names and log lines unescaped.
+// Model ids follow wire::is_valid_model_id ([A-Za-z0-9_-]{1,64}, chihat/wire/model_id.hpp).
 // Thread safety: ModelCatalog and BandAvailability are safe to use from any thread.
 // Complexity: lookups O(log n); list O(n); make_model O(V + T) (content hash) plus the
 // availability probe (at most max_band + 1 cache look-ups).
@@ -24,11 +24,9 @@
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/base/result.hpp"
+#include "chihat/wire/model_id.hpp"
 
 namespace chihat::server {
-
-// True for [A-Za-z0-9_-]{1,64}.
-bool is_valid_model_id(std::string_view id);
 
 // Which bands of a whole model are known to be in the cache: bands 0..available()-1 are.
 // Updated as bands are obtained (in any order); monotone.

@@ -82,8 +82,4 @@ Response handle_request(Service& service, const Request& request, const RequestC
 // (path, subprotocol, origin, draining and stream capacity are checked).
 std::optional<Response> check_upgrade(Service& service, const Request& request);
 
-// Helpers exposed for tests.
-std::string percent_decode(std::string_view text, bool& ok);
-bool etag_matches(std::string_view if_none_match, std::string_view etag);
-
 }  // namespace chihat::server

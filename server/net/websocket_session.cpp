@@ -181,14 +181,14 @@ void WebSocketSession::open_stream(const v1::StreamRequest& request) {
     return refuse(v1::ERROR_CODE_LIMIT, "last_band " + std::to_string(request.last_band()) +
                                             " above this server's max_band " + std::to_string(limits.max_band));
   }
-  auto encoding = encoding_from_proto(request.encoding());
+  auto encoding = wire::encoding_from_proto(request.encoding());
   if (!encoding) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, encoding.error().message);
-  auto selection = selection_from_proto(request.selection());
-  if (!selection) return refuse(to_proto(selection.error().code), selection.error().message);
+  auto selection = wire::selection_from_proto(request.selection());
+  if (!selection) return refuse(wire::to_proto(selection.error().code), selection.error().message);
   SelectionOptions selection_options;
   selection_options.max_indices = limits.max_selection_items;
   if (auto valid = validate(*selection, selection_options); !valid) {
-    return refuse(to_proto(valid.error().code), valid.error().message);
+    return refuse(wire::to_proto(valid.error().code), valid.error().message);
   }
   if (streams_.size() >= limits.max_streams_per_connection) {
     return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_connection) +
@@ -307,7 +307,7 @@ void WebSocketSession::start_job(std::uint32_t id, Stream& stream) {
       if (!values) return values.error();
       // Encoding and serializing here keeps the network threads to moving bytes.
       v1::ServerMessage message;
-      auto filled = fill_band(**values, work->encoding, work->model->id, work->resolved->wire_selection_hash, id,
+      auto filled = wire::fill_band(**values, work->encoding, work->model->id, work->resolved->wire_selection_hash, id,
                               *message.mutable_band());
       if (!filled) return filled.error();
       BandReady ready;
@@ -331,7 +331,7 @@ void WebSocketSession::on_band(std::uint32_t id, const std::shared_ptr<StreamWor
   stream.computing = false;
   if (!ready) {
     const Error& e = ready.error();
-    return fail_stream(id, to_proto(e.code), e.message);
+    return fail_stream(id, wire::to_proto(e.code), e.message);
   }
   if (band != stream.next_band) return schedule(id);
   const auto now = Clock::now();
@@ -398,7 +398,7 @@ void WebSocketSession::abandon_streams() {
 }
 
 void WebSocketSession::send_error(v1::ErrorCode code, const std::string& message, const std::uint32_t* stream_id) {
-  send(std::make_shared<const std::string>(serialized_error(code, message, stream_id)), true);
+  send(std::make_shared<const std::string>(wire::serialized_error(code, message, stream_id)), true);
 }
 
 void WebSocketSession::send(std::shared_ptr<const std::string> bytes, bool control) {

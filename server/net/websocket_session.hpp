@@ -32,7 +32,8 @@
 
 #include "chihat/v1/chihat.pb.h"
 #include "core/http_api.hpp"
-#include "core/wire.hpp"
+#include "chihat/wire/wire.hpp"
+#include "core/model_wire.hpp"
 #include "net/net.hpp"
 
 namespace chihat::server::detail {

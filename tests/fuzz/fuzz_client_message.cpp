@@ -13,7 +13,8 @@
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/selection.hpp"
 #include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
+#include "chihat/wire/wire.hpp"
+#include "core/model_wire.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;
@@ -27,9 +28,9 @@ void stream_request(Service& service, const v1::StreamRequest& request) {
   if (!model) return;
   if (request.first_band() > request.last_band()) return;
   if (request.last_band() > static_cast<std::uint32_t>(limits.max_band)) return;
-  auto encoding = encoding_from_proto(request.encoding());
+  auto encoding = wire::encoding_from_proto(request.encoding());
   if (!encoding) return;
-  auto selection = selection_from_proto(request.selection());
+  auto selection = wire::selection_from_proto(request.selection());
   if (!selection) {
     fuzz::require(!selection.error().message.empty(), "selection_from_proto: empty error");
     return;
@@ -51,7 +52,7 @@ void stream_request(Service& service, const v1::StreamRequest& request) {
   auto band = service.band(*model, resolved->source, b);
   if (!band) return;
   v1::Band wire;
-  auto filled = fill_band(**band, *encoding, model->id, resolved->wire_selection_hash, request.stream_id(), wire);
+  auto filled = wire::fill_band(**band, *encoding, model->id, resolved->wire_selection_hash, request.stream_id(), wire);
   if (!filled) return;
   v1::ServerMessage envelope;
   *envelope.mutable_band() = wire;

@@ -12,7 +12,7 @@
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
+#include "chihat/wire/codes.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;
@@ -20,7 +20,7 @@ using namespace chihat;
 namespace {
 
 void band(const v1::Band& message) {
-  auto encoding = server::encoding_from_proto(message.encoding());
+  auto encoding = wire::encoding_from_proto(message.encoding());
   if (!encoding) return;
   if (message.band() > static_cast<std::uint32_t>(kMaxSupportedBand)) return;
   const int b = static_cast<int>(message.band());

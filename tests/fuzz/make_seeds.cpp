@@ -19,7 +19,8 @@
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
+#include "chihat/wire/wire.hpp"
+#include "core/model_wire.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;
@@ -236,7 +237,7 @@ void message_seeds() {
       fuzz::require(values.ok(), "seed band");
       for (BandEncoding e : kBandEncodings) {
         v1::ServerMessage m;
-        fuzz::require(server::fill_band(**values, e, id, "", 1, *m.mutable_band()).ok(), "seed fill_band");
+        fuzz::require(wire::fill_band(**values, e, id, "", 1, *m.mutable_band()).ok(), "seed fill_band");
         put("fuzz_server_message", "band-" + std::to_string(n), m.SerializeAsString());
         std::string header(8, '\0');
         header[0] = static_cast<char>(std::find(kBandEncodings.begin(), kBandEncodings.end(), e) - kBandEncodings.begin());
@@ -253,7 +254,7 @@ void message_seeds() {
   end.mutable_end_of_stream()->set_stream_id(1);
   end.mutable_end_of_stream()->set_bands_sent(4);
   put("fuzz_server_message", "end", end.SerializeAsString());
-  put("fuzz_server_message", "error", server::serialized_error(v1::ERROR_CODE_LIMIT, "last_band above max_band"));
+  put("fuzz_server_message", "error", wire::serialized_error(v1::ERROR_CODE_LIMIT, "last_band above max_band"));
 }
 
 void http_seeds() {

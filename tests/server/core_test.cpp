@@ -16,10 +16,11 @@
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/recon/reconstruct.hpp"
 #include "chihat/mesh/selection.hpp"
+#include "chihat/wire/codes.hpp"
 #include "core/band_formats.hpp"
 #include "core/http_api.hpp"
+#include "core/http_query.hpp"
 #include "core/rate_limiter.hpp"
-#include "core/wire.hpp"
 #include "server_test_support.hpp"
 
 namespace chihat::server {
@@ -100,9 +101,9 @@ TEST(Wire, WavenumberAndEncodingParsing) {
   ASSERT_TRUE(k.ok());
   EXPECT_EQ(*k, (Wavenumber{1, -2, 3}));
   for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,2,99999999999", "1, 2,3"}) EXPECT_FALSE(parse_wavenumber(bad).ok()) << bad;
-  EXPECT_EQ(*encoding_from_proto(v1::ENCODING_UNSPECIFIED), BandEncoding::kFloat32);
-  EXPECT_EQ(*encoding_from_proto(v1::ENCODING_QUANTIZED16), BandEncoding::kQuantized16);
-  EXPECT_FALSE(encoding_from_proto(77).ok());
+  EXPECT_EQ(*wire::encoding_from_proto(v1::ENCODING_UNSPECIFIED), BandEncoding::kFloat32);
+  EXPECT_EQ(*wire::encoding_from_proto(v1::ENCODING_QUANTIZED16), BandEncoding::kQuantized16);
+  EXPECT_FALSE(wire::encoding_from_proto(77).ok());
 }
 
 TEST(Wire, PercentDecodingAndETagComparison) {
@@ -232,7 +233,7 @@ TEST_F(CoreTest, JsonProtobufAndNpyCarryTheSameValues) {
     ASSERT_EQ(bands.size(), 5u);
     for (std::size_t i = 0; i < bands.size(); ++i) {
       EXPECT_EQ(bands[i].band(), i);
-      EXPECT_EQ(bands[i].encoding(), to_proto(enc));
+      EXPECT_EQ(bands[i].encoding(), wire::to_proto(enc));
       auto values = decode_band(bands[i].payload(), enc, static_cast<int>(bands[i].band()));
       ASSERT_TRUE(values.ok()) << values.error().message;
       from_proto.insert(from_proto.end(), values->begin(), values->end());

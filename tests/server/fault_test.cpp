@@ -50,7 +50,7 @@
 #include "chihat/store/coefficient_cache.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/catalog.hpp"
-#include "core/wire.hpp"
+#include "chihat/wire/wire.hpp"
 #include "net_test_client.hpp"
 #include "support/server_child.hpp"
 #include "support/temp_dir.hpp"

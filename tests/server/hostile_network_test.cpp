@@ -38,7 +38,7 @@
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
+#include "chihat/wire/wire.hpp"
 #include "net/server.hpp"
 #include "net_test_client.hpp"
 #include "server_test_support.hpp"

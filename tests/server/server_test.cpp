@@ -27,7 +27,7 @@
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
+#include "chihat/wire/codes.hpp"
 #include "net/server.hpp"
 #include "net_test_client.hpp"
 #include "support/server_child.hpp"
@@ -114,7 +114,7 @@ void expect_library_values(const std::vector<std::complex<double>>& got,
 }
 
 std::vector<std::complex<double>> decoded(const v1::Band& band) {
-  auto encoding = encoding_from_proto(band.encoding());
+  auto encoding = wire::encoding_from_proto(band.encoding());
   EXPECT_TRUE(encoding.ok());
   auto values = decode_band(band.payload(), *encoding, static_cast<int>(band.band()));
   EXPECT_TRUE(values.ok()) << (values ? "" : values.error().message);

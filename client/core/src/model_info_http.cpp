@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "chihat/client/stream_client.hpp"
-#include "wire.hpp"
+#include "chihat/wire/wire.hpp"
 
 namespace chihat::client {
 
@@ -18,9 +18,9 @@ namespace net = boost::asio;
 using tcp = net::ip::tcp;
 
 Result<ModelSummary> fetch_model_info(const ServerUrl& url, std::string_view model_id, std::chrono::milliseconds timeout) {
-  if (!detail::valid_model_id(model_id)) {
+  if (!wire::is_valid_model_id(model_id)) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "model id '" + detail::excerpt(model_id) + "' is not [A-Za-z0-9_-]{1,64}");
+                      "model id '" + wire::printable_excerpt(model_id) + "' is not [A-Za-z0-9_-]{1,64}");
   }
   net::io_context ioc;
   tcp::resolver resolver(ioc);
@@ -63,10 +63,10 @@ Result<ModelSummary> fetch_model_info(const ServerUrl& url, std::string_view mod
   if (!failure.empty()) return make_error(ErrorCode::kIo, failure);
   const auto& res = parser.get();
   if (res.result() != http::status::ok) {
-    std::string message = detail::excerpt(res.body());
+    std::string message = wire::printable_excerpt(res.body());
     auto json = nlohmann::json::parse(res.body(), nullptr, false);
     if (json.is_object() && json.contains("message") && json["message"].is_string()) {
-      message = detail::excerpt(json["message"].get<std::string>());
+      message = wire::printable_excerpt(json["message"].get<std::string>());
     }
     const ErrorCode code = res.result() == http::status::not_found ? ErrorCode::kNotFound : ErrorCode::kIo;
     return make_error(code, "GET " + url.text() + "/v1/models/" + std::string(model_id) + ": HTTP " +
@@ -77,7 +77,7 @@ Result<ModelSummary> fetch_model_info(const ServerUrl& url, std::string_view mod
     return make_error(ErrorCode::kParse, "GET " + url.text() + "/v1/models/" + std::string(model_id) +
                                              ": body does not parse as chihat.v1.ModelInfo");
   }
-  return detail::summary_from_proto(info);
+  return wire::summary_from_proto(info);
 }
 
 }  // namespace chihat::client

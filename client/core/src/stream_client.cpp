@@ -22,7 +22,7 @@
 
 #include "chihat/client/stream_client.hpp"
 #include "chihat/bands/bands.hpp"
-#include "wire.hpp"
+#include "chihat/wire/wire.hpp"
 
 namespace chihat::client {
 
@@ -339,7 +339,7 @@ struct StreamClient::Impl {
       if (ec == websocket::error::closed) {
         const auto& reason = c->ws.reason();
         return connection_lost("server closed the connection (code " + std::to_string(reason.code) +
-                               (reason.reason.empty() ? "" : ", " + detail::excerpt(std::string_view(reason.reason.data(), reason.reason.size()))) + ")");
+                               (reason.reason.empty() ? "" : ", " + wire::printable_excerpt(std::string_view(reason.reason.data(), reason.reason.size()))) + ")");
       }
       if (ec) return connection_lost("read from " + options.url.text() + ": " + ec.message());
       const bool text = !c->ws.got_binary();
@@ -376,7 +376,7 @@ struct StreamClient::Impl {
   void on_info(const v1::ModelInfo& info) {
     if (active.phase != Phase::kAwaitInfo && active.phase != Phase::kStreaming) return;
     if (info.id() != active.req.model_id) return;  // an old stream's, of another model
-    auto summary = detail::summary_from_proto(info);
+    auto summary = wire::summary_from_proto(info);
     if (!summary) return protocol_error(summary.error().message);
     if (active.have_info && summary->content_hash != active.content_hash) {
       return fail(FailureKind::kBroken,
@@ -427,8 +427,8 @@ struct StreamClient::Impl {
     r->set_model_id(active.req.model_id);
     r->set_first_band(static_cast<std::uint32_t>(active.next_band));
     r->set_last_band(static_cast<std::uint32_t>(active.last));
-    if (!active.req.selection.is_all()) detail::to_proto(active.req.selection, *r->mutable_selection());
-    r->set_encoding(detail::to_proto(active.req.encoding));
+    if (!active.req.selection.is_all()) wire::to_proto(active.req.selection, *r->mutable_selection());
+    r->set_encoding(wire::to_proto(active.req.encoding));
     r->set_max_bytes_per_second(active.req.max_bytes_per_second);
     active.phase = Phase::kStreaming;
     send(msg.SerializeAsString());
@@ -445,21 +445,16 @@ struct StreamClient::Impl {
     const int b = static_cast<int>(std::min<std::uint32_t>(band.band(), kMaxSupportedBand + 1));
     const std::string name = "band " + std::to_string(band.band());
     if (band.model_id() != active.req.model_id) {
-      return protocol_error(name + ": model '" + detail::excerpt(band.model_id()) + "', requested '" +
+      return protocol_error(name + ": model '" + wire::printable_excerpt(band.model_id()) + "', requested '" +
                             active.req.model_id + "'");
     }
     if (b != active.next_band) {
       return protocol_error(name + " out of order: expected band " + std::to_string(active.next_band));
     }
     if (b > active.last) return protocol_error(name + " beyond the requested last band " + std::to_string(active.last));
-    BandEncoding encoding = BandEncoding::kFloat32;
-    switch (band.encoding()) {
-      case v1::ENCODING_UNSPECIFIED:
-      case v1::ENCODING_FLOAT32: encoding = BandEncoding::kFloat32; break;
-      case v1::ENCODING_FLOAT64: encoding = BandEncoding::kFloat64; break;
-      case v1::ENCODING_QUANTIZED16: encoding = BandEncoding::kQuantized16; break;
-      default: return protocol_error(name + ": unknown encoding " + std::to_string(band.encoding()));
-    }
+    const auto wire_encoding = wire::encoding_from_proto(band.encoding());
+    if (!wire_encoding) return protocol_error(name + ": unknown encoding " + std::to_string(band.encoding()));
+    const BandEncoding encoding = *wire_encoding;
     if (encoding != active.req.encoding) {
       return protocol_error(name + ": encoding " + to_string(encoding) + ", requested " + to_string(active.req.encoding));
     }
@@ -486,7 +481,7 @@ struct StreamClient::Impl {
       snap.complete_band = b;
       snap.coefficients += expected;
       snap.payload_bytes += payload;
-      snap.selection_hash = detail::excerpt(band.selection_hash());
+      snap.selection_hash = wire::printable_excerpt(band.selection_hash());
       if (!snap.first_band_seconds) {
         snap.first_band_seconds = std::chrono::duration<double>(Clock::now() - started_at).count();
       }
@@ -522,7 +517,7 @@ struct StreamClient::Impl {
   }
 
   void on_error(const v1::Error& error) {
-    const std::string text = std::string(server_code_name(error.code())) + ": " + detail::excerpt(error.message());
+    const std::string text = std::string(server_code_name(error.code())) + ": " + wire::printable_excerpt(error.message());
     if (error.has_stream_id()) {
       const std::uint32_t id = error.stream_id();
       if (active.phase != Phase::kStreaming || id != active.stream_id) {
@@ -590,9 +585,9 @@ StreamClient::StreamClient(ClientOptions options, Listener listener)
 StreamClient::~StreamClient() { stop(); }
 
 Result<std::uint64_t> StreamClient::request(StreamRequestOptions request) {
-  if (!detail::valid_model_id(request.model_id)) {
+  if (!wire::is_valid_model_id(request.model_id)) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "model id '" + detail::excerpt(request.model_id) + "' is not [A-Za-z0-9_-]{1,64}");
+                      "model id '" + wire::printable_excerpt(request.model_id) + "' is not [A-Za-z0-9_-]{1,64}");
   }
   const auto& r = request.bands;
   if (r.first < 0 || r.first > kMaxSupportedBand || r.last < -1 || r.last > kMaxSupportedBand ||

@@ -36,6 +36,7 @@
 #include "chihat/base/result.hpp"
 #include "chihat/mesh/selection.hpp"
 #include "chihat/base/vec3.hpp"
+#include "chihat/wire/model_summary.hpp"
 
 namespace chihat::client {
 
@@ -74,20 +75,8 @@ Result<BandRange> parse_band_range(std::string_view text);
 // Model information
 
 // ModelInfo (chihat.proto) in core types, validated: finite numbers, period > 0,
-// max_band <= kMaxSupportedBand, bands_available <= max_band + 1.
-struct ModelSummary {
-  std::string id;
-  std::string name;
-  std::string content_hash;
-  std::uint64_t triangles = 0;
-  std::uint64_t vertices = 0;
-  double volume = 0;            // mesh units³
-  Vec3 bbox_min{}, bbox_max{};  // mesh units
-  Vec3 frame_centre{};          // the model frame (model_frame.hpp), mesh units
-  double frame_period = 1;      // L, mesh units
-  int bands_available = 0;      // bands 0..bands_available-1 are cached on the server
-  int max_band = 0;             // the largest band the server streams for the model
-};
+// max_band <= kMaxSupportedBand, bands_available <= max_band + 1 (wire::summary_from_proto).
+using ModelSummary = wire::ModelSummary;
 
 // GET /v1/models/{id} (protobuf body) with a timeout covering resolve, connect and the answer.
 // kNotFound for an unknown model (404), kIo for an unreachable server or a timeout, kParse for

@@ -1,0 +1,35 @@
+#pragma once
+// Internal to the HTTP API: the routes behind route() in http_api.cpp, one function per
+// endpoint (docs/server.md), each checking its own query parameters. The router has already
+// checked the method, the model id's form and the write token where one is needed.
+// Thread safety: as handle_request (any thread; Service is thread-safe).
+
+#include <string_view>
+
+#include "core/catalog.hpp"
+#include "core/http_api.hpp"
+#include "core/http_query.hpp"
+
+namespace chihat::server::api {
+
+// http_models.cpp: GET /v1/models, GET /v1/models/{id}. O(models), O(1).
+Response get_models(Service& service, const Request& request, const Target& target);
+Response get_model(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+
+// http_bands.cpp: GET /v1/models/{id}/bands (O(values), computing missing bands) and
+// /coefficient (O(T) on a cache miss).
+Response get_bands(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+Response get_coefficient(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+
+// http_writes.cpp: PUT (upload, O(file)), PATCH (edit, O(changed triangles) per cached band)
+// and DELETE of /v1/models/{id}.
+Response put_model(Service& service, const Request& request, const Target& target, std::string_view id);
+Response patch_model(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+Response delete_model(Service& service, const Request& request, std::string_view id);
+
+// http_reconstruction.cpp: GET /v1/models/{id}/filtered and POST /v1/transfer (bands 0..B of
+// the models involved, then a reconstruction).
+Response get_filtered(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+Response post_transfer(Service& service, const Request& request);
+
+}  // namespace chihat::server::api
