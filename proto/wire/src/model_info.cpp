@@ -5,22 +5,13 @@
 
 #include "chihat/bands/bands.hpp"
 #include "chihat/wire/model_id.hpp"
+#include "vec3_message.hpp"
 
 namespace chihat::wire {
 
-namespace {
-
-void put(const Vec3& v, v1::Vec3& out) {
-  out.set_x(v.x);
-  out.set_y(v.y);
-  out.set_z(v.z);
-}
-
-bool finite(const v1::Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
-
-Vec3 get(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
-
-}  // namespace
+using detail::finite;
+using detail::get;
+using detail::put;
 
 bool is_valid_model_id(std::string_view id) noexcept {
   if (id.empty() || id.size() > kMaxModelIdLength) return false;

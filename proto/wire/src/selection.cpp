@@ -4,25 +4,19 @@
 #include <string>
 #include <vector>
 
+#include "vec3_message.hpp"
+
 namespace chihat::wire {
 
 namespace {
 
 Error invalid(std::string message) { return make_error(ErrorCode::kInvalidArgument, std::move(message)); }
 
-bool finite(double v) { return std::isfinite(v); }
+using detail::put;
 
 Result<Vec3> vec3_from_proto(const v1::Vec3& v, const char* field) {
-  if (!finite(v.x()) || !finite(v.y()) || !finite(v.z())) {
-    return invalid(std::string("selection: ") + field + " is not finite");
-  }
-  return Vec3{v.x(), v.y(), v.z()};
-}
-
-void put(const Vec3& v, v1::Vec3& out) {
-  out.set_x(v.x);
-  out.set_y(v.y);
-  out.set_z(v.z);
+  if (!detail::finite(v)) return invalid(std::string("selection: ") + field + " is not finite");
+  return detail::get(v);
 }
 
 Result<Selection> triangles_from_proto(const v1::TriangleList& list) {
@@ -76,7 +70,7 @@ Result<Selection> selection_from_proto(const v1::Selection& selection) {
     case v1::Selection::kSphere: {
       auto c = vec3_from_proto(selection.sphere().centre(), "sphere.centre");
       if (!c) return c.error();
-      if (!finite(selection.sphere().radius())) return invalid("selection: sphere.radius is not finite");
+      if (!std::isfinite(selection.sphere().radius())) return invalid("selection: sphere.radius is not finite");
       return Selection::sphere(*c, selection.sphere().radius());
     }
     case v1::Selection::kFrustum:
