@@ -31,8 +31,8 @@
 #include <boost/beast/websocket.hpp>
 
 #include "chihat/v1/chihat.pb.h"
-#include "core/http_api.hpp"
 #include "chihat/wire/wire.hpp"
+#include "core/http_api.hpp"
 #include "core/model_wire.hpp"
 #include "net/net.hpp"
 
