@@ -31,8 +31,9 @@
 #include <boost/beast/websocket.hpp>
 
 #include "chihat/v1/chihat.pb.h"
+#include "chihat/wire/wire.hpp"
 #include "core/http_api.hpp"
-#include "core/wire.hpp"
+#include "core/model_wire.hpp"
 #include "net/net.hpp"
 
 namespace chihat::server::detail {
