@@ -3,6 +3,12 @@
 add_library(chihat_mesh
   src/mesh.cpp
   src/mesh_io.cpp
+  src/io/reader_support.cpp
+  src/io/obj.cpp
+  src/io/off.cpp
+  src/io/ply_header.cpp
+  src/io/ply.cpp
+  src/io/stl.cpp
   src/mesh_check.cpp
   src/mesh_distance.cpp
   src/mesh_edit.cpp

@@ -11,6 +11,9 @@
 // Every reader is safe on untrusted bytes: announced counts are checked against the input size
 // and against MeshLimits before anything is allocated, truncation and garbage give a
 // kParse error naming the file and the line or element index. Reading is O(file size).
+// Where each format lives: common/mesh/src/io/obj.cpp, off.cpp, ply_header.cpp + ply.cpp,
+// stl.cpp (shared scanner, limits and error builders in io/reader_support.hpp); src/mesh_io.cpp
+// sniffs the format and dispatches.
 // Thread safety: free functions without shared state.
 
 #include <cstddef>
