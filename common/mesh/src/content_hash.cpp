@@ -1,27 +1,30 @@
 #include "chihat/mesh/content_hash.hpp"
 
-#include <bit>
+#include <cstddef>
+#include <cstdint>
+#include <span>
 #include <vector>
+
+#include "chihat/base/byte_io.hpp"
 
 namespace chihat {
 
 namespace {
 
-// Serialises into a fixed buffer so hashing a large mesh needs no mesh-sized allocation.
+// Serialises through a fixed buffer (put_le, so the bytes are little-endian on any host) so that
+// hashing a large mesh needs no mesh-sized allocation. The chunking does not change the digest.
 class LittleEndianFeed {
  public:
-  explicit LittleEndianFeed(Sha1& sha) : sha_(sha) { buffer_.reserve(kChunk); }
+  explicit LittleEndianFeed(Sha1& sha) : sha_(sha) { buffer_.reserve(kChunk + sizeof(std::uint64_t)); }
   ~LittleEndianFeed() { flush(); }
   LittleEndianFeed(const LittleEndianFeed&) = delete;
   LittleEndianFeed& operator=(const LittleEndianFeed&) = delete;
 
-  void u32(std::uint32_t v) {
-    for (int i = 0; i < 4; ++i) put(static_cast<std::byte>(v >> (8 * i)));
+  template <LittleEndianValue T>
+  void put(T value) {
+    put_le(buffer_, value);
+    if (buffer_.size() >= kChunk) flush();
   }
-  void u64(std::uint64_t v) {
-    for (int i = 0; i < 8; ++i) put(static_cast<std::byte>(v >> (8 * i)));
-  }
-  void f64(double v) { u64(std::bit_cast<std::uint64_t>(v)); }
   void flush() {
     sha_.update(std::span<const std::byte>(buffer_));
     buffer_.clear();
@@ -29,10 +32,6 @@ class LittleEndianFeed {
 
  private:
   static constexpr std::size_t kChunk = 1 << 16;
-  void put(std::byte b) {
-    buffer_.push_back(b);
-    if (buffer_.size() == kChunk) flush();
-  }
   Sha1& sha_;
   std::vector<std::byte> buffer_;
 };
@@ -44,17 +43,17 @@ std::string content_hash(const TriangleMesh& mesh) {
   sha.update(std::string_view("chihat-mesh-1\n"));
   {
     LittleEndianFeed feed(sha);
-    feed.u64(mesh.vertices.size());
-    feed.u64(mesh.triangles.size());
+    feed.put(std::uint64_t{mesh.vertices.size()});
+    feed.put(std::uint64_t{mesh.triangles.size()});
     for (const Vec3& v : mesh.vertices) {
-      feed.f64(v.x);
-      feed.f64(v.y);
-      feed.f64(v.z);
+      feed.put(v.x);
+      feed.put(v.y);
+      feed.put(v.z);
     }
     for (const Triangle& t : mesh.triangles) {
-      feed.u32(t[0]);
-      feed.u32(t[1]);
-      feed.u32(t[2]);
+      feed.put(std::uint32_t{t[0]});
+      feed.put(std::uint32_t{t[1]});
+      feed.put(std::uint32_t{t[2]});
     }
   }
   return to_hex(sha.finish());
