@@ -36,13 +36,6 @@ std::string quote_token(std::string_view token) {
   return out;
 }
 
-int non_finite_axis(const Vec3& v) {
-  for (int axis = 0; axis < 3; ++axis) {
-    if (!std::isfinite(v[axis])) return axis;
-  }
-  return -1;
-}
-
 std::string non_finite_message(const Vec3& v, int axis) {
   const double value = v[axis];
   const char* described = std::isnan(value) ? "nan" : value > 0 ? "inf" : "-inf";
