@@ -2,6 +2,7 @@
 # tests of common/ mirror its folders (tests/common/<folder>/); helpers shared by every test
 # executable live in tests/support/ (included as "support/...").
 include(GoogleTest)
+add_subdirectory(support)
 
 add_executable(chihat_tests
   common/exact/divided_difference_test.cpp
@@ -9,6 +10,7 @@ add_executable(chihat_tests
   common/exact/reference_vectors_test.cpp
   common/exact/model_frame_test.cpp
   common/mesh/mesh_io_test.cpp
+  common/mesh/mesh_io_bad_input_test.cpp
   common/mesh/mesh_check_test.cpp
   common/tools/tool_test.cpp
   common/mesh/openmesh_crosscheck_test.cpp
@@ -26,7 +28,8 @@ add_executable(chihat_tests
   common/spectrum/spectrum_engine_test.cpp
   fuzz/fuzz_regression_test.cpp
 )
-target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore chihat::warnings)
+target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto GTest::gtest GTest::gtest_main OpenMeshCore
+                                           chihat::test_support chihat::warnings)
 target_include_directories(chihat_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(chihat_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"

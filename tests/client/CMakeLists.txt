@@ -8,7 +8,7 @@ add_executable(chihat_client_tests
 )
 target_link_libraries(chihat_client_tests PRIVATE chihat::client_core chihat::proto Boost::headers
                                                   nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main
-                                                  chihat::warnings)
+                                                  chihat::test_support chihat::warnings)
 target_include_directories(chihat_client_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_client_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"

@@ -26,7 +26,7 @@ struct Run {
 Run run_client(const std::vector<std::string>& args) {
   test::ChildProcess p;
   Run r;
-  if (!p.start(CHIHAT_CLIENT_PATH, args)) return r;
+  if (!test::start_with_output(p, CHIHAT_CLIENT_PATH, args)) return r;
   r.out = p.read_all(120s);
   r.status = p.wait();
   return r;
@@ -138,7 +138,7 @@ TEST_F(ClientCli, BandAboveTheModelsMax) {
 
 TEST_F(ClientCli, BrokenStreamWithoutReconnect) {
   test::ChildProcess client;
-  ASSERT_TRUE(client.start(CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:20", "--encoding",
+  ASSERT_TRUE(test::start_with_output(client, CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:20", "--encoding",
                                                 "float64", "--rate", "30000", "--json"}));
   // The first level (band 4) proves the stream is running; then the server dies.
   auto line = client.read_line(30s);
@@ -154,7 +154,7 @@ TEST_F(ClientCli, BrokenStreamWithoutReconnect) {
 TEST_F(ClientCli, ReconnectResumesAndFinishes) {
   test::TempDir out("chihat-client-cli-");
   test::ChildProcess client;
-  ASSERT_TRUE(client.start(CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:16", "--encoding",
+  ASSERT_TRUE(test::start_with_output(client, CHIHAT_CLIENT_PATH, {server_.url(), "knight-1k", "--bands", "0:16", "--encoding",
                                                 "float64", "--rate", "40000", "--json", "--reconnect", "10",
                                                 "--out", out.path().string()}));
   auto line = client.read_line(30s);

@@ -4,10 +4,13 @@
 add_executable(chihat_server_tests
   core_test.cpp
   server_test.cpp
+  server_http_test.cpp
+  server_lifecycle_test.cpp
   hostile_network_test.cpp
+  hostile_http_test.cpp
 )
 target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
-                                                  GTest::gtest GTest::gtest_main chihat::warnings)
+                                                  GTest::gtest GTest::gtest_main chihat::test_support chihat::warnings)
 target_include_directories(chihat_server_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_server_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
@@ -20,7 +23,7 @@ gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT
 # (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs.
 add_executable(chihat_fault_tests fault_test.cpp)
 target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main
-                                                 chihat::warnings)
+                                                 chihat::test_support chihat::warnings)
 target_include_directories(chihat_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_fault_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"

@@ -13,14 +13,10 @@
 // docs/RELIABILITY.md use a few hundred.
 #include <gtest/gtest.h>
 
-#include <fcntl.h>
-#include <poll.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/mount.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -52,29 +48,18 @@
 #include "core/catalog.hpp"
 #include "core/wire.hpp"
 #include "net_test_client.hpp"
-#include "support/server_child.hpp"
+#include "support/child_process.hpp"
 #include "support/temp_dir.hpp"
 #include "support/test_support.hpp"
-
-extern char** environ;
 
 namespace chihat::server {
 namespace {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
+using namespace test::net_test_names;
 namespace fs = std::filesystem;
-using tcp = net::ip::tcp;
-using Clock = std::chrono::steady_clock;
-using namespace std::chrono_literals;
 
 constexpr int kMaxBand = 14;
 const std::vector<std::string> kModels = {"icosphere2", "knight-1k", "torus-32x16"};
-
-using test::http_request;
-using test::WsClient;
 
 // The body of GET target ("" when the request fails).
 std::string http_get(std::uint16_t port, const std::string& target) {
@@ -103,12 +88,18 @@ std::size_t count_lines_with(const std::string& text, const std::string& needle)
 }
 
 // A chihat-server child on the fault tests' settings, stderr appended to `log`.
-class ServerProcess : public chihat::test::ServerChild {
+class ServerProcess : public chihat::test::ChildProcess {
  public:
   ServerProcess(const fs::path& models, const fs::path& cache, const fs::path& log, std::vector<std::string> extra = {})
-      : ServerChild(CHIHAT_SERVER_PATH, arguments(models, cache, std::move(extra)), log) {}
+      : ChildProcess(chihat::test::command_line(CHIHAT_SERVER_PATH, arguments(models, cache, std::move(extra))),
+                     log_to(log)) {}
 
  private:
+  static chihat::test::SpawnOptions log_to(const fs::path& log) {
+    chihat::test::SpawnOptions options;
+    options.stderr_log = log;
+    return options;
+  }
   static std::vector<std::string> arguments(const fs::path& models, const fs::path& cache, std::vector<std::string> extra) {
     std::vector<std::string> args = {"--models",   models.string(), "--cache-dir",        cache.string(),
                                      "--port",     "0",             "--log-level",        "warn",

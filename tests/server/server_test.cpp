@@ -1,12 +1,8 @@
-// The real server on 127.0.0.1, port 0, with Beast WebSocket and HTTP clients: streams, limits,
-// malformed input, back-pressure, shutdown (in process) and SIGTERM (a child chihat-server).
+// The real server on 127.0.0.1, port 0, with Beast WebSocket clients: streams in order and
+// equal to the library, interleaved, cancelled and re-ranged, selections, malformed frames,
+// stream limits, oversized frames and the subprotocol. HTTP: server_http_test.cpp; stuck
+// clients, shutdown and SIGTERM: server_lifecycle_test.cpp.
 #include <gtest/gtest.h>
-
-#include <poll.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
@@ -22,138 +18,25 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <google/protobuf/io/coded_stream.h>
 
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/wire.hpp"
 #include "net/server.hpp"
+#include "live_server.hpp"
 #include "net_test_client.hpp"
-#include "support/server_child.hpp"
 #include "server_test_support.hpp"
-
-extern char** environ;
 
 namespace chihat::server {
 namespace {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
-using Clock = std::chrono::steady_clock;
-using namespace std::chrono_literals;
-
-constexpr std::chrono::milliseconds kTimeout = test::kNetTimeout;
-using test::http_request;
-using test::HttpResult;
-using test::run_for;
-using test::WsClient;
-
-using test::stream_request;
-
-struct StreamLog {
-  std::optional<v1::ModelInfo> info;
-  std::vector<v1::Band> bands;
-  std::optional<v1::EndOfStream> end;
-  std::optional<v1::Error> error;
-  bool finished() const { return end.has_value() || error.has_value(); }
-};
-
-// Reads messages until every stream of `ids` has ended (EndOfStream or an Error carrying its
-// id). ModelInfo messages are attributed to the stream opened next in `ids` order.
-std::map<std::uint32_t, StreamLog> collect(WsClient& client, std::vector<std::uint32_t> ids,
-                                           std::vector<v1::Error>* stray_errors = nullptr) {
-  std::map<std::uint32_t, StreamLog> logs;
-  std::size_t infos = 0;
-  auto all_done = [&] {
-    return std::all_of(ids.begin(), ids.end(), [&](std::uint32_t id) { return logs[id].finished(); });
-  };
-  while (!all_done()) {
-    auto message = client.receive();
-    if (!message) {
-      ADD_FAILURE() << "connection ended: " << client.last_error.message();
-      break;
-    }
-    switch (message->kind_case()) {
-      case v1::ServerMessage::kModelInfo:
-        if (infos < ids.size()) logs[ids[infos++]].info = message->model_info();
-        break;
-      case v1::ServerMessage::kBand:
-        logs[message->band().stream_id()].bands.push_back(message->band());
-        break;
-      case v1::ServerMessage::kEndOfStream:
-        logs[message->end_of_stream().stream_id()].end = message->end_of_stream();
-        break;
-      case v1::ServerMessage::kError:
-        if (message->error().has_stream_id()) {
-          logs[message->error().stream_id()].error = message->error();
-        } else if (stray_errors) {
-          stray_errors->push_back(message->error());
-        } else {
-          ADD_FAILURE() << "error without stream id: " << message->error().message();
-        }
-        break;
-      default:
-        ADD_FAILURE() << "unexpected message";
-    }
-  }
-  return logs;
-}
-
-// The server computes whole-model bands with the vectorised surface engine, equal to the fan of
-// fourier_coefficients to rounding: within 1e-13 of c_0 = V/L³ (exact_frame_engine.hpp).
-void expect_library_values(const std::vector<std::complex<double>>& got,
-                           const std::vector<std::complex<double>>& expected, double scale, int band) {
-  ASSERT_EQ(got.size(), expected.size()) << "band " << band;
-  for (std::size_t j = 0; j < got.size(); ++j) {
-    EXPECT_LE(std::abs(got[j] - expected[j]), 1e-13 * scale) << "band " << band << " #" << j;
-  }
-}
-
-std::vector<std::complex<double>> decoded(const v1::Band& band) {
-  auto encoding = encoding_from_proto(band.encoding());
-  EXPECT_TRUE(encoding.ok());
-  auto values = decode_band(band.payload(), *encoding, static_cast<int>(band.band()));
-  EXPECT_TRUE(values.ok()) << (values ? "" : values.error().message);
-  return values ? *values : std::vector<std::complex<double>>{};
-}
-
-class LiveServer {
- public:
-  explicit LiveServer(ServiceOptions options = test::test_options()) {
-    service_ = test::make_service(dir_, std::move(options));
-    ListenOptions listen;
-    listen.address = "127.0.0.1";
-    listen.port = 0;
-    listen.io_threads = 2;
-    listen.handle_signals = false;
-    server_ = std::make_unique<Server>(*service_, listen);
-    auto started = server_->start();
-    EXPECT_TRUE(started.ok()) << (started ? "" : started.error().message);
-    thread_ = std::thread([this] { server_->run(); });
-  }
-  ~LiveServer() { stop(); }
-
-  // Requests the shutdown and waits for run() to return; the time it took.
-  std::chrono::milliseconds stop() {
-    if (!thread_.joinable()) return {};
-    const auto start = Clock::now();
-    server_->request_shutdown();
-    thread_.join();
-    return std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start);
-  }
-  std::uint16_t port() const { return server_->port(); }
-  Service& service() { return *service_; }
-
- private:
-  test::ModelDirectory dir_;
-  std::unique_ptr<Service> service_;
-  std::unique_ptr<Server> server_;
-  std::thread thread_;
-};
+using namespace test::net_test_names;
+using test::collect;
+using test::decoded;
+using test::expect_library_values;
+using test::LiveServer;
+using test::StreamLog;
 
 TEST(LiveServer, StreamedBandsArriveInOrderAndEqualTheLibrary) {
   LiveServer server;
@@ -494,158 +377,6 @@ TEST(LiveServer, UpgradeNeedsTheSubprotocol) {
   EXPECT_FALSE(client.open());
   const HttpResult health = http_request(server.port(), http::verb::get, "/healthz");
   EXPECT_EQ(health.response.result(), http::status::ok);
-}
-
-TEST(LiveServer, HttpAgreesWithTheStreamAndRevalidates) {
-  LiveServer server;
-  WsClient client(server.port());
-  ASSERT_TRUE(client.open());
-  ASSERT_FALSE(client.send(stream_request(1, "knight-1k", 0, 3, v1::ENCODING_FLOAT32)));
-  auto logs = collect(client, {1});
-  ASSERT_EQ(logs[1].bands.size(), 4u);
-  const std::string target = "/v1/models/knight-1k/bands?from=0&to=3";
-  const HttpResult proto =
-      http_request(server.port(), http::verb::get, target, {}, {{http::field::accept, "application/protobuf"}});
-  ASSERT_FALSE(proto.ec) << proto.ec.message();
-  ASSERT_EQ(proto.response.result(), http::status::ok);
-  google::protobuf::io::CodedInputStream in(reinterpret_cast<const std::uint8_t*>(proto.response.body().data()),
-                                            static_cast<int>(proto.response.body().size()));
-  for (std::size_t i = 0; i < 4; ++i) {
-    ASSERT_EQ(in.ReadTag(), (1u << 3) | 2u);
-    std::uint32_t length = 0;
-    ASSERT_TRUE(in.ReadVarint32(&length));
-    const auto limit = in.PushLimit(static_cast<int>(length));
-    v1::Band band;
-    ASSERT_TRUE(band.ParseFromCodedStream(&in));
-    in.PopLimit(limit);
-    EXPECT_EQ(band.payload(), logs[1].bands[i].payload()) << "band " << i;
-  }
-  const std::string etag(proto.response[http::field::etag]);
-  const HttpResult revalidated = http_request(server.port(), http::verb::get, target, {},
-                                              {{http::field::accept, "application/protobuf"},
-                                               {http::field::if_none_match, etag}});
-  EXPECT_EQ(revalidated.response.result(), http::status::not_modified);
-  EXPECT_TRUE(revalidated.response.body().empty());
-  const HttpResult metrics = http_request(server.port(), http::verb::get, "/metrics");
-  EXPECT_NE(metrics.response.body().find("chihat_http_requests_total{code=\"304\"} 1"), std::string::npos);
-  EXPECT_NE(metrics.response.body().find("chihat_bands_sent_total 4"), std::string::npos);
-}
-
-TEST(LiveServer, UploadOverTheNetworkNeedsTheTokenAndIsSizeLimited) {
-  ServerLimits limits = test::test_limits();
-  limits.max_upload_bytes = 4096;
-  LiveServer server(test::test_options(limits));
-  std::ifstream in(test::data_dir() / "reference" / "unit-cube.off", std::ios::binary);
-  const std::string cube((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto auth = std::make_pair(http::field::authorization, std::string("Bearer ") + test::kTestToken);
-  EXPECT_EQ(http_request(server.port(), http::verb::put, "/v1/models/cube2", cube).response.result(),
-            http::status::unauthorized);
-  const HttpResult created = http_request(server.port(), http::verb::put, "/v1/models/cube2", cube, {auth});
-  ASSERT_EQ(created.response.result(), http::status::created) << created.response.body();
-  WsClient client(server.port());
-  ASSERT_TRUE(client.open());
-  ASSERT_FALSE(client.send(stream_request(1, "cube2", 0, 2)));
-  EXPECT_EQ(collect(client, {1})[1].bands.size(), 3u);
-  const HttpResult too_big = http_request(server.port(), http::verb::put, "/v1/models/big", std::string(5000, ' '), {auth});
-  EXPECT_EQ(too_big.response.result(), http::status::payload_too_large);
-  EXPECT_EQ(http_request(server.port(), http::verb::delete_, "/v1/models/cube2", {}, {auth}).response.result(),
-            http::status::no_content);
-  EXPECT_EQ(http_request(server.port(), http::verb::get, "/v1/models/cube2").response.result(), http::status::not_found);
-}
-
-// Uploads over Beast's own 1 MB body default are accepted up to the configured limit (they were
-// once refused with a 400 while the header was parsed).
-TEST(LiveServer, UploadOverOneMegabyteIsAccepted) {
-  ServerLimits limits = test::test_limits();
-  limits.max_upload_bytes = std::size_t{16} << 20;
-  LiveServer server(test::test_options(limits));
-  TriangleMesh fine = chihat::test::make_box({0, 0, 0}, {1, 1, 1});
-  for (int i = 0; i < 6; ++i) fine = chihat::test::subdivide4(fine);  // 49 152 triangles
-  auto ply = encode_mesh(fine, MeshFormat::kPly);
-  ASSERT_TRUE(ply.ok());
-  ASSERT_GT(ply->size(), std::size_t{1} << 20);
-  const auto auth = std::make_pair(http::field::authorization, std::string("Bearer ") + test::kTestToken);
-  const HttpResult created = http_request(server.port(), http::verb::put, "/v1/models/fine-box", *ply, {auth});
-  ASSERT_EQ(created.response.result(), http::status::created) << created.response.body();
-  EXPECT_NE(created.response.body().find("\"triangles\":49152"), std::string::npos) << created.response.body();
-}
-
-TEST(LiveServer, RateLimitedClientsGet429AndOverloaded) {
-  ServerLimits limits = test::test_limits();
-  limits.requests_per_second = 0.5;
-  limits.request_burst = 3;
-  LiveServer server(test::test_options(limits));
-  EXPECT_EQ(http_request(server.port(), http::verb::get, "/healthz").response.result(), http::status::ok);
-  EXPECT_EQ(http_request(server.port(), http::verb::get, "/healthz").response.result(), http::status::ok);
-  WsClient client(server.port());  // the upgrade request takes the third token
-  ASSERT_TRUE(client.open());
-  const HttpResult limited = http_request(server.port(), http::verb::get, "/healthz");
-  EXPECT_EQ(limited.response.result(), http::status::too_many_requests);
-  ASSERT_FALSE(client.send(stream_request(1, "unit-cube", 0, 1)));
-  auto logs = collect(client, {1});
-  ASSERT_TRUE(logs[1].error.has_value());
-  EXPECT_EQ(logs[1].error->code(), v1::ERROR_CODE_OVERLOADED);
-}
-
-TEST(LiveServer, StuckClientIsDroppedAndOthersAreServed) {
-  ServerLimits limits = test::test_limits();
-  limits.send_queue_bytes = 16 << 10;
-  limits.send_stall_timeout = 1s;
-  LiveServer server(test::test_options(limits));
-  // A client that never reads, with a small receive window: the server's writes stop making
-  // progress once the socket buffers are full.
-  WsClient stuck(server.port(), "chihat.v1", 4096);
-  ASSERT_TRUE(stuck.open());
-  for (std::uint32_t id = 1; id <= 16; ++id) ASSERT_FALSE(stuck.send(stream_request(id, "icosphere2", 0, 24)));
-  WsClient healthy(server.port());
-  ASSERT_TRUE(healthy.open());
-  ASSERT_FALSE(healthy.send(stream_request(1, "tetrahedron", 0, 3)));
-  EXPECT_TRUE(collect(healthy, {1})[1].end.has_value());
-  const auto deadline = Clock::now() + 20s;
-  while (server.service().metrics().clients_dropped.load() == 0 && Clock::now() < deadline) std::this_thread::sleep_for(50ms);
-  EXPECT_EQ(server.service().metrics().clients_dropped.load(), 1u);
-  EXPECT_LT(server.service().metrics().bands_sent.load(), 16u * 25u) << "back-pressure stopped production";
-  const auto wait_closed = Clock::now() + 5s;
-  while (server.service().metrics().streams_open.load() != 0 && Clock::now() < wait_closed) std::this_thread::sleep_for(20ms);
-  EXPECT_EQ(server.service().metrics().streams_open.load(), 0);
-}
-
-TEST(LiveServer, ShutdownClosesOpenStreamsWithGoingAway) {
-  LiveServer server;
-  WsClient a(server.port()), b(server.port());
-  ASSERT_TRUE(a.open());
-  ASSERT_TRUE(b.open());
-  ASSERT_FALSE(a.send(stream_request(1, "icosphere2", 0, 24, v1::ENCODING_FLOAT64, 500)));
-  ASSERT_FALSE(b.send(stream_request(1, "knight-1k", 0, 24, v1::ENCODING_FLOAT64, 500)));
-  ASSERT_TRUE(a.receive().has_value());
-  ASSERT_TRUE(b.receive().has_value());
-  std::future<std::chrono::milliseconds> stopped = std::async(std::launch::async, [&] { return server.stop(); });
-  EXPECT_EQ(a.read_until_closed(), static_cast<int>(websocket::close_code::going_away));
-  EXPECT_EQ(b.read_until_closed(), static_cast<int>(websocket::close_code::going_away));
-  ASSERT_EQ(stopped.wait_for(10s), std::future_status::ready);
-  EXPECT_LT(stopped.get(), test::test_limits().shutdown_timeout * 2);
-  EXPECT_FALSE(server.service().ready());
-  EXPECT_EQ(server.service().metrics().streams_open.load(), 0);
-  EXPECT_TRUE(http_request(server.port(), http::verb::get, "/healthz").ec) << "no longer accepting";
-}
-
-// chihat-server as a child process: the printed port, a stream, SIGTERM, exit status 0.
-TEST(ServerProcess, SigtermWithAnOpenStreamExitsCleanly) {
-  test::ModelDirectory dir;
-  chihat::test::ServerChild server(CHIHAT_SERVER_PATH, {"--models", dir.path().string(), "--port", "0", "--listen", "127.0.0.1",
-                                                        "--log-level", "warn", "--shutdown-timeout", "3", "--workers", "2"});
-  const std::uint16_t port = server.wait_listening();
-  ASSERT_NE(port, 0) << "chihat-server did not print its listening line";
-  {
-    WsClient client(static_cast<std::uint16_t>(port));
-    ASSERT_TRUE(client.open());
-    ASSERT_FALSE(client.send(stream_request(1, "knight-1k", 0, 20, v1::ENCODING_FLOAT64, 1000)));
-    auto info = client.receive();
-    ASSERT_TRUE(info && info->has_model_info());
-    ASSERT_EQ(kill(server.pid(), SIGTERM), 0);
-    EXPECT_EQ(client.read_until_closed(), static_cast<int>(websocket::close_code::going_away));
-  }
-  EXPECT_EQ(server.wait_exit(10s), 0) << "chihat-server did not exit cleanly after SIGTERM";
 }
 
 }  // namespace

@@ -1,5 +1,9 @@
 #pragma once
-// Mesh builders and file helpers shared by the tests.
+// Shared by every test executable: where the test data lives (CHIHAT_TEST_DATA_DIR and, where a
+// target defines it, CHIHAT_SHARED_DIR), the reference meshes loaded from it, mesh builders, the
+// library's own band values to compare a server's answers with, and the chihat tool as a
+// process. Header-only; every function returns fresh values (no shared state), so any thread may
+// call them. Failures to load are GoogleTest failures (EXPECT), not exceptions.
 
 #include <gtest/gtest.h>
 
@@ -10,11 +14,14 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "chihat/bands/bands.hpp"
+#include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/exact/model_frame.hpp"
@@ -23,7 +30,9 @@
 namespace chihat::test {
 
 inline std::filesystem::path data_dir() { return CHIHAT_TEST_DATA_DIR; }
+#ifdef CHIHAT_SHARED_DIR
 inline std::filesystem::path shared_dir() { return CHIHAT_SHARED_DIR; }
+#endif
 
 // Axis-aligned box [lo, hi], 8 vertices, 12 outward triangles.
 inline TriangleMesh make_box(Vec3 lo, Vec3 hi) {
@@ -134,11 +143,29 @@ inline ReferenceVector read_reference(const std::filesystem::path& path) {
   return r;
 }
 
-// A solid from tests/data/reference, or an empty mesh (and a test failure) when it does not load.
-inline TriangleMesh reference_mesh(const char* name) {
+// A solid from tests/data/reference (a test failure when it does not load).
+inline SolidMesh load_reference(const char* name) {
   auto solid = load_solid(data_dir() / "reference" / name);
-  EXPECT_TRUE(solid.ok()) << name;
-  return solid ? solid->mesh : TriangleMesh{};
+  EXPECT_TRUE(solid.ok()) << name << ": " << (solid ? "" : solid.error().message);
+  return solid ? std::move(*solid) : SolidMesh{};
+}
+
+// The mesh of a solid from tests/data/reference, or an empty mesh (and a test failure) when it
+// does not load.
+inline TriangleMesh reference_mesh(const char* name) { return load_reference(name).mesh; }
+
+// The library's values of band b: fourier_coefficients of band_wavenumbers(b) over the fan of
+// `triangles` (all when empty) from the frame centre, as a server's values are defined
+// (proto/README.md). O(triangles × coefficients of the band).
+inline std::vector<std::complex<double>> library_band(const TriangleMesh& mesh, const ModelFrame& frame, int b,
+                                                      std::vector<std::uint32_t> triangles = {}) {
+  if (triangles.empty()) {
+    triangles.resize(mesh.triangles.size());
+    std::iota(triangles.begin(), triangles.end(), 0u);
+  }
+  const ExactTransform transform(mesh, triangles, frame.centre());
+  const auto ks = band_wavenumbers(b);
+  return fourier_coefficients(transform, frame, ks);
 }
 
 // Bands 0..max_band of a mesh in its own model frame (ModelFrame::around its bounding box).

@@ -11,7 +11,7 @@ pkg_check_modules(VIEWER_TEST_STB REQUIRED IMPORTED_TARGET stb)
 add_executable(chihat_viewer_tests viewer_test.cpp)
 target_include_directories(chihat_viewer_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(chihat_viewer_tests PRIVATE chihat_viewer_core PkgConfig::VIEWER_TEST_STB GTest::gtest
-                                                  GTest::gtest_main chihat::warnings)
+                                                  GTest::gtest_main chihat::test_support chihat::warnings)
 target_compile_definitions(chihat_viewer_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../data"
   CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>"

@@ -4,11 +4,6 @@
 // window-free core (BandStore, LodWorker, camera frustum).
 
 #include <gtest/gtest.h>
-#include <poll.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <stb_image.h>
 
@@ -34,10 +29,9 @@
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/selection.hpp"
 #include "lod.hpp"
-#include "support/server_child.hpp"
+#include "support/child_process.hpp"
 #include "support/temp_dir.hpp"
-
-extern char** environ;
+#include "support/test_support.hpp"
 
 namespace chihat::viewer {
 namespace {
@@ -46,7 +40,7 @@ namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
-fs::path data_dir() { return CHIHAT_TEST_DATA_DIR; }
+using chihat::test::data_dir;
 
 using chihat::test::TempDir;
 
@@ -59,13 +53,7 @@ struct ProcessResult {
 // `timeout`.
 ProcessResult run_process(const std::vector<std::string>& args, std::chrono::seconds timeout,
                           const std::vector<std::string>& env_unset = {}) {
-  std::vector<std::string> env_storage;
-  for (char** e = environ; *e; ++e) {
-    const std::string entry = *e;
-    bool drop = false;
-    for (const auto& name : env_unset) drop = drop || entry.rfind(name + "=", 0) == 0;
-    if (!drop) env_storage.push_back(entry);
-  }
+  std::vector<std::string> env_storage = chihat::test::environment_without(env_unset);
   // Under the sanitizer build, the OpenGL stack's allocations held until exit are not ours.
   std::string lsan = "LSAN_OPTIONS=suppressions=" CHIHAT_LSAN_SUPPRESSIONS ":print_suppressions=0";
   if (const char* existing = std::getenv("LSAN_OPTIONS")) lsan += std::string(":") + existing;
@@ -84,59 +72,20 @@ ProcessResult run_process(const std::vector<std::string>& args, std::chrono::sec
                       env_storage.end());
     env_storage.push_back(asan);
   }
-  std::vector<char*> envp;
-  for (auto& e : env_storage) envp.push_back(e.data());
-  envp.push_back(nullptr);
-  std::vector<std::string> copy = args;
-  std::vector<char*> argv;
-  for (auto& a : copy) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  int out[2];
-  if (pipe(out) != 0) return {};
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-  posix_spawn_file_actions_adddup2(&actions, out[1], STDERR_FILENO);
-  posix_spawn_file_actions_addclose(&actions, out[0]);
-  pid_t pid = 0;
-  const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
-  posix_spawn_file_actions_destroy(&actions);
-  close(out[1]);
+  chihat::test::SpawnOptions options;
+  options.stderr_on_stdout = true;
+  options.environment = std::move(env_storage);
+  chihat::test::ChildProcess process;
   ProcessResult result;
-  if (spawned != 0) {
-    close(out[0]);
+  if (!process.start(args, options)) {
     result.output = "cannot spawn " + args[0];
     return result;
   }
-  // Read until the child itself exits (a grandchild such as Xvfb may keep the pipe open for a
-  // moment longer), then take what is left in the pipe.
-  const auto deadline = Clock::now() + timeout;
-  int status = 0;
-  pid_t done = 0;
-  bool open = true;
-  while (open && Clock::now() < deadline) {
-    pollfd p{out[0], POLLIN, 0};
-    if (poll(&p, 1, done ? 0 : 50) > 0) {
-      char buf[4096];
-      const ssize_t n = read(out[0], buf, sizeof buf);
-      if (n <= 0) open = false;
-      else result.output.append(buf, static_cast<std::size_t>(n));
-    } else if (done) {
-      break;
-    }
-    if (!done) done = waitpid(pid, &status, WNOHANG);
-  }
-  close(out[0]);
-  while (done == 0 && (done = waitpid(pid, &status, WNOHANG)) == 0 && Clock::now() < deadline) {
-    std::this_thread::sleep_for(10ms);
-  }
-  if (done == 0) {
-    kill(pid, SIGKILL);
-    waitpid(pid, &status, 0);
-    result.output += "\n[killed after the timeout]";
-    return result;
-  }
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  // Reads until the child itself exits (a grandchild such as Xvfb may keep the pipe open for a
+  // moment longer), then takes what is left in the pipe.
+  result.exit_code = process.collect_until_exit(timeout);
+  result.output = process.output();
+  if (result.exit_code < 0) result.output += "\n[killed after the timeout]";
   return result;
 }
 
@@ -146,10 +95,9 @@ class ServerProcess {
  public:
   ServerProcess() : models_("chihat-view-test-models-") {
     fs::copy_file(data_dir() / "reference" / "spot-6k.ply", models_.path() / "spot-6k.ply");
-    child_ = std::make_unique<chihat::test::ServerChild>(
-        CHIHAT_SERVER_PATH, std::vector<std::string>{"--models", models_.path().string(), "--port", "0", "--listen",
-                                                     "127.0.0.1", "--log-level", "warn", "--workers", "2",
-                                                     "--shutdown-timeout", "1"});
+    child_ = std::make_unique<chihat::test::ChildProcess>(chihat::test::command_line(
+        CHIHAT_SERVER_PATH, {"--models", models_.path().string(), "--port", "0", "--listen", "127.0.0.1", "--log-level",
+                             "warn", "--workers", "2", "--shutdown-timeout", "1"}));
     port_ = child_->wait_listening();
   }
   ~ServerProcess() { child_->terminate(std::chrono::seconds(10)); }
@@ -158,7 +106,7 @@ class ServerProcess {
 
  private:
   TempDir models_;  // declared first: outlives the child
-  std::unique_ptr<chihat::test::ServerChild> child_;
+  std::unique_ptr<chihat::test::ChildProcess> child_;
   int port_ = 0;
 };
 
