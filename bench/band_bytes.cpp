@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/exact/exact_transform.hpp"
@@ -42,19 +43,10 @@ int main(int argc, char** argv) {
   std::filesystem::path mesh_path =
       std::filesystem::path(CHIHAT_SOURCE_DIR) / ".." / "shared" / "meshes" / "knight-1k.ply";
   int last_band = 32;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::puts(
-          "usage: band_bytes [--bands B] [MESH]\n"
-          "Bytes per band and max |dc|/max |c| per encoding for bands 0..B (default 32).");
-      return 0;
-    } else if (a == "--bands" && i + 1 < argc) {
-      last_band = std::atoi(argv[++i]);
-    } else {
-      mesh_path = a;
-    }
-  }
+  CLI::App app{"band_bytes: bytes per band and max |dc|/max |c| per encoding for bands 0..B"};
+  app.add_option("--bands", last_band, "Last band B")->capture_default_str();
+  app.add_option("mesh", mesh_path, "The mesh (default: shared/meshes/knight-1k.ply)");
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   if (last_band < 0 || last_band > chihat::kMaxSupportedBand) {
     std::fprintf(stderr, "band_bytes: --bands must be in 0..%d\n", chihat::kMaxSupportedBand);
     return 2;

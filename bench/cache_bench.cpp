@@ -22,11 +22,11 @@
 #include <limits>
 #include <numeric>
 #include <random>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/store/coefficient_cache.hpp"
 #include "chihat/mesh/content_hash.hpp"
@@ -35,6 +35,7 @@
 #include "chihat/store/model_edit.hpp"
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/spectrum/spectrum_engine.hpp"
+#include "support/temp_dir.hpp"
 
 namespace {
 
@@ -176,8 +177,35 @@ void fill_placeholders(CoefficientCache& cache, const ModelKey& key, int from, i
   }
 }
 
+// --fill: the fill table of every mesh (bands 0..B, exact engine vs the cache's cost model).
+int fill_table(const std::vector<std::string>& names, const std::filesystem::path& dir, const std::vector<int>& targets,
+               double budget) {
+  std::printf("fill bands 0..B of a whole model: exact frame engine (before) vs the cache's cost model (after); "
+              "%u hardware threads, '~' = extrapolated\n",
+              std::max(1u, std::thread::hardware_concurrency()));
+  std::printf("%-18s %7s %4s %8s | %11s %11s %9s | %-8s | %-7s | %s | %s\n", "mesh", "tris", "B", "coefs", "before",
+              "after", "speedup", "path", "max err", "exact/pair (band B)", "model: exact  spectrum");
+  for (const std::string& name : names) {
+    auto solid = load_solid(dir / name);
+    if (!solid) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), solid.error().message.c_str());
+      continue;
+    }
+    auto mesh = std::make_shared<const TriangleMesh>(std::move(solid->mesh));
+    auto frame = ModelFrame::around(bounding_box(*mesh));
+    if (!frame) continue;
+    auto source = make_model_source(mesh, *frame);
+    if (!source) continue;
+    fill_rows(name, *source, targets, budget);
+  }
+  return 0;
+}
+
 }  // namespace
 
+// Over 150 lines: one pass per mesh measures compute, memory, disk and the edit rows from the
+// same cache directory and cost estimate, which a split would have to hand around as a dozen
+// parameters.
 int main(int argc, char** argv) {
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // rows appear as they are measured, also in a pipe
   std::filesystem::path dir = std::filesystem::path(CHIHAT_SOURCE_DIR) / ".." / "shared" / "meshes";
@@ -186,29 +214,14 @@ int main(int argc, char** argv) {
   int edit_band = 16;
   bool fill_only = false;
   std::vector<std::string> names;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::puts("usage: cache_bench [--meshes DIR] [--budget SECONDS] [--bands 8,16,32,64] [--edit-band B] [--fill] [MESH.ply ...]\n"
-                "  --fill: only the fill table (bands 0..B, exact engine vs the cache's cost model)");
-      return 0;
-    } else if (a == "--meshes" && i + 1 < argc) {
-      dir = argv[++i];
-    } else if (a == "--budget" && i + 1 < argc) {
-      budget = std::atof(argv[++i]);
-    } else if (a == "--fill") {
-      fill_only = true;
-    } else if (a == "--edit-band" && i + 1 < argc) {
-      edit_band = std::atoi(argv[++i]);
-    } else if (a == "--bands" && i + 1 < argc) {
-      targets.clear();
-      std::stringstream list(argv[++i]);
-      std::string item;
-      while (std::getline(list, item, ',')) targets.push_back(std::atoi(item.c_str()));
-    } else {
-      names.push_back(a);
-    }
-  }
+  CLI::App app{"cache_bench: the coefficient cache's fills, hits and edits on real meshes"};
+  app.add_option("--meshes", dir, "Directory of the meshes named")->capture_default_str();
+  app.add_option("--budget", budget, "Seconds per measurement")->capture_default_str();
+  app.add_option("--bands", targets, "Comma-separated target bands")->delimiter(',')->capture_default_str();
+  app.add_option("--edit-band", edit_band, "Band of the edit rows")->capture_default_str();
+  app.add_flag("--fill", fill_only, "Only the fill table (bands 0..B, exact engine vs the cache's cost model)");
+  app.add_option("meshes", names, "MESH.ply files (default: knight-1k, bob-11k, armadillo-86k)");
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   if (names.empty()) names = {"knight-1k.ply", "bob-11k.ply", "armadillo-86k.ply"};
   std::sort(targets.begin(), targets.end());
   if (targets.empty() || targets.front() < 0 || targets.back() > kMaxSupportedBand || edit_band < 0 ||
@@ -217,29 +230,8 @@ int main(int argc, char** argv) {
     return 2;
   }
   const int max_band = targets.back();
-  const std::filesystem::path cache_root =
-      std::filesystem::temp_directory_path() / ("chihat-cache-bench-" + std::to_string(::getpid()));
-  if (fill_only) {
-    std::printf("fill bands 0..B of a whole model: exact frame engine (before) vs the cache's cost model (after); "
-                "%u hardware threads, '~' = extrapolated\n",
-                std::max(1u, std::thread::hardware_concurrency()));
-    std::printf("%-18s %7s %4s %8s | %11s %11s %9s | %-8s | %-7s | %s | %s\n", "mesh", "tris", "B", "coefs", "before",
-                "after", "speedup", "path", "max err", "exact/pair (band B)", "model: exact  spectrum");
-    for (const std::string& name : names) {
-      auto solid = load_solid(dir / name);
-      if (!solid) {
-        std::fprintf(stderr, "%s: %s\n", name.c_str(), solid.error().message.c_str());
-        continue;
-      }
-      auto mesh = std::make_shared<const TriangleMesh>(std::move(solid->mesh));
-      auto frame = ModelFrame::around(bounding_box(*mesh));
-      if (!frame) continue;
-      auto source = make_model_source(mesh, *frame);
-      if (!source) continue;
-      fill_rows(name, *source, targets, budget);
-    }
-    return 0;
-  }
+  const chihat::test::TempDir cache_root("chihat-cache-bench-");  // removed with its band files at exit
+  if (fill_only) return fill_table(names, dir, targets, budget);
 
   std::printf("coefficient cache: %u hardware threads, compute budget %.0f s per mesh ('~' = extrapolated)\n",
               std::max(1u, std::thread::hardware_concurrency()), budget);
@@ -404,7 +396,5 @@ int main(int argc, char** argv) {
                 format_seconds(e.update, false).c_str(), format_seconds(e.recompute, e.recompute_estimated).c_str(),
                 e.recompute / e.update, error);
   }
-  std::error_code ec;
-  std::filesystem::remove_all(cache_root, ec);
   return 0;
 }

@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/exact/exact_frame_engine.hpp"
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_check.hpp"
@@ -70,20 +71,11 @@ int main(int argc, char** argv) {
   std::filesystem::path dir = std::filesystem::path(CHIHAT_SOURCE_DIR) / ".." / "shared" / "meshes";
   double seconds = 1.0;
   std::vector<std::string> names;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::puts("usage: exact_bench [--meshes DIR] [--seconds S] [MESH.ply ...]\n"
-                "Prints ns per triangle-frequency pair of the exact evaluators, 1 thread and all threads.");
-      return 0;
-    } else if (a == "--meshes" && i + 1 < argc) {
-      dir = argv[++i];
-    } else if (a == "--seconds" && i + 1 < argc) {
-      seconds = std::atof(argv[++i]);
-    } else {
-      names.push_back(a);
-    }
-  }
+  CLI::App app{"exact_bench: ns per triangle-frequency pair of the exact evaluators, 1 thread and all threads"};
+  app.add_option("--meshes", dir, "Directory of the meshes named")->capture_default_str();
+  app.add_option("--seconds", seconds, "Seconds per measurement")->capture_default_str();
+  app.add_option("meshes", names, "MESH.ply files (default: knight-1k, bob-11k, armadillo-86k)");
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   if (names.empty()) names = {"knight-1k.ply", "bob-11k.ply", "armadillo-86k.ply"};
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
   std::printf("exact evaluators, ns per triangle-frequency pair; %u hardware threads; frame kernels: %s\n", hw,

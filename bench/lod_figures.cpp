@@ -1,12 +1,12 @@
 // lod_figures: the levels-of-detail and texture-transfer figures of docs/reconstruction.md
 // (the paper's Figures 5 and 6), rendered in software (orthographic z-buffer, Gouraud shading,
-// 2x supersampling) and written as PNG with zlib.
+// 2x supersampling) and written as PNG with stb_image_write (as the viewer writes screenshots).
 //
 //   lod_figures [--out DIR] [--only lod|transfer]      (default: <source>/docs/figures, both)
 //
 // Writes lod-spot.png (the original and its levels of detail with their coefficient count,
 // bytes and Hausdorff error) and transfer.png (source, target, result).
-#include <zlib.h>
+#include <stb_image_write.h>
 
 #include <algorithm>
 #include <array>
@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/mesh_check.hpp"
@@ -96,40 +97,9 @@ void draw_text(Image& img, int x, int y, const std::string& text, int scale = 2)
 
 int text_width(const std::string& text, int scale = 2) { return static_cast<int>(text.size()) * 6 * scale; }
 
+// The image as an 8-bit RGB PNG, through stb_image_write like the viewer's screenshots.
 bool write_png(const Image& img, const std::filesystem::path& path) {
-  std::vector<std::uint8_t> raw;
-  raw.reserve(static_cast<std::size_t>(img.h) * (img.w * 3 + 1));
-  for (int y = 0; y < img.h; ++y) {
-    raw.push_back(0);  // filter: none
-    raw.insert(raw.end(), img.rgb.begin() + static_cast<std::ptrdiff_t>(y) * img.w * 3,
-               img.rgb.begin() + static_cast<std::ptrdiff_t>(y + 1) * img.w * 3);
-  }
-  uLongf size = compressBound(static_cast<uLong>(raw.size()));
-  std::vector<std::uint8_t> z(size);
-  if (compress2(z.data(), &size, raw.data(), static_cast<uLong>(raw.size()), 9) != Z_OK) return false;
-  z.resize(size);
-  std::string out = "\x89PNG\r\n\x1a\n";
-  auto be32 = [](std::string& s, std::uint32_t v) {
-    for (int i = 3; i >= 0; --i) s.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-  };
-  auto chunk = [&](const char* type, const std::uint8_t* data, std::size_t n) {
-    be32(out, static_cast<std::uint32_t>(n));
-    std::string body(type, 4);
-    body.append(reinterpret_cast<const char*>(data), n);
-    out += body;
-    be32(out, static_cast<std::uint32_t>(
-                  crc32(0, reinterpret_cast<const Bytef*>(body.data()), static_cast<uInt>(body.size()))));
-  };
-  std::string ihdr;
-  be32(ihdr, static_cast<std::uint32_t>(img.w));
-  be32(ihdr, static_cast<std::uint32_t>(img.h));
-  ihdr += std::string("\x08\x02\x00\x00\x00", 5);  // 8 bits, RGB, deflate, no filter, no interlace
-  chunk("IHDR", reinterpret_cast<const std::uint8_t*>(ihdr.data()), ihdr.size());
-  chunk("IDAT", z.data(), z.size());
-  chunk("IEND", nullptr, 0);
-  std::ofstream f(path, std::ios::binary);
-  f.write(out.data(), static_cast<std::streamsize>(out.size()));
-  return static_cast<bool>(f);
+  return stbi_write_png(path.c_str(), img.w, img.h, 3, img.rgb.data(), img.w * 3) != 0;
 }
 
 struct View {
@@ -322,10 +292,10 @@ TriangleMesh bumpy_sphere() {
 int main(int argc, char** argv) {
   std::filesystem::path out_dir = std::filesystem::path(CHIHAT_SOURCE_DIR) / "docs" / "figures";
   std::string only;
-  for (int i = 1; i < argc; ++i) {
-    if (std::string(argv[i]) == "--out" && i + 1 < argc) out_dir = argv[++i];
-    if (std::string(argv[i]) == "--only" && i + 1 < argc) only = argv[++i];
-  }
+  CLI::App app{"lod_figures: the figures of docs/reconstruction.md as PNG"};
+  app.add_option("--out", out_dir, "Directory for the PNG files")->capture_default_str();
+  app.add_option("--only", only, "One figure: lod or transfer (default: both)");
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   std::filesystem::create_directories(out_dir);
   const int tile = 240;
   const std::array<double, 3> clay{0.93, 0.80, 0.62}, blue{0.62, 0.75, 0.93}, green{0.66, 0.88, 0.66};

@@ -16,10 +16,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <sstream>
 #include <string>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/mesh_distance.hpp"
@@ -31,14 +31,6 @@ using namespace chihat;
 using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
-
-std::vector<int> parse_list(const std::string& text) {
-  std::vector<int> out;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) out.push_back(std::atoi(item.c_str()));
-  return out;
-}
 
 int timing(const std::string& path, const std::vector<int>& levels, int repeat) {
   auto solid = load_solid(path);
@@ -228,24 +220,18 @@ int pinsky(const std::string& path, int top) {
 int main(int argc, char** argv) {
   const std::string source = CHIHAT_SOURCE_DIR;
   std::vector<std::string> meshes;
-  std::string levels_text;
+  std::vector<int> levels;  // --bands; empty: the mode's default
   bool quality_mode = false;
   int repeat = 3;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--quality") {
-      quality_mode = true;
-    } else if (a == "--mesh" && i + 1 < argc) {
-      meshes.push_back(argv[++i]);
-    } else if (a == "--bands" && i + 1 < argc) {
-      levels_text = argv[++i];
-    } else if (a == "--repeat" && i + 1 < argc) {
-      repeat = std::max(1, std::atoi(argv[++i]));
-    } else {
-      std::fprintf(stderr, "usage: recon_bench [--quality] [--mesh FILE]... [--bands 8,16,...] [--repeat R]\n");
-      return 2;
-    }
-  }
+  CLI::App app{"recon_bench: reconstruction time per level, or its quality (--quality)"};
+  app.add_flag("--quality", quality_mode, "Quality tables instead of timings");
+  app.add_option("--mesh", meshes, "A mesh (repeatable)")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  app.add_option("--bands", levels, "Comma-separated levels (default 8,16,32,64; --quality 8,16,32,48)")->delimiter(',');
+  app.add_option("--repeat", repeat, "Timed runs per level (at least 1)")->capture_default_str();
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
+  repeat = std::max(1, repeat);
   if (quality_mode) {
     if (meshes.empty()) {
       for (const char* name : {"icosphere2.off", "torus-32x16.off", "polycube-t.off", "knight-1k.ply",
@@ -253,11 +239,11 @@ int main(int argc, char** argv) {
         meshes.push_back(source + "/tests/data/reference/" + name);
       }
     }
-    if (const int rc = quality(meshes, parse_list(levels_text.empty() ? "8,16,32,48" : levels_text), 32); rc != 0) {
+    if (const int rc = quality(meshes, levels.empty() ? std::vector<int>{8, 16, 32, 48} : levels, 32); rc != 0) {
       return rc;
     }
     return pinsky(source + "/tests/data/reference/icosphere2.off", 64);
   }
   if (meshes.empty()) meshes.push_back(source + "/tests/data/reference/knight-1k.ply");
-  return timing(meshes.front(), parse_list(levels_text.empty() ? "8,16,32,64" : levels_text), repeat);
+  return timing(meshes.front(), levels.empty() ? std::vector<int>{8, 16, 32, 64} : levels, repeat);
 }

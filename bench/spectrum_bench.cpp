@@ -32,6 +32,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_cli.hpp"
 #include "chihat/exact/exact_frame_engine.hpp"
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_check.hpp"
@@ -232,6 +233,65 @@ chihat::TriangleMesh split4(const chihat::TriangleMesh& in) {
   return out;
 }
 
+// One mesh of the run: its name in the table, the mesh and its bounding box.
+struct Job {
+  std::string name;
+  chihat::TriangleMesh mesh;
+  chihat::BoundingBox box;
+};
+
+// The --sigma rows: the engine alone, once per upsampling factor, errors on the exact sample.
+int sigma_rows(const std::vector<Job>& jobs, const std::vector<int>& bands, int sample_size,
+               const std::vector<double>& sigmas, int reps, std::mt19937_64& rng) {
+  // Lever comparison: the same meshes, K and exact sample; each engine variant timed best of
+  // two after a first call (planning), in one run so the machine's load is shared alike.
+  std::printf("| mesh | T | K | sigma | w / n / M | first | best | spread | fft | low | max err |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const Job& job : jobs) {
+    auto frame = chihat::ModelFrame::around(job.box);
+    if (!frame) return 1;
+    const chihat::ExactFrameEngine exact(job.mesh, *frame, *std::max_element(bands.begin(), bands.end()));
+    const double vf = exact.coefficients(std::vector<Wavenumber>{{0, 0, 0}})[0].real();
+    for (int K : bands) {
+      const auto ks = sample(K, sample_size, rng);
+      const auto ref = exact.coefficients(ks);
+      for (double sg : sigmas) {
+        chihat::SpectrumOptions o;
+        o.sigma = sg;
+        // FFTW_MEASURE planning of a new grid size costs up to ~25 s here: keep wisdom across runs.
+        if (const char* w = std::getenv("CHIHAT_FFTW_WISDOM")) o.fftw_wisdom_file = w;
+        const chihat::SpectrumEngine variant(o);
+        chihat::SpectrumStats stats;
+        auto t0 = Clock::now();
+        auto grid = variant.coefficients(job.mesh, *frame, K, &stats);
+        const double first = since(t0);
+        if (!grid) {
+          std::fprintf(stderr, "spectrum_bench: %s\n", grid.error().message.c_str());
+          return 1;
+        }
+        double best = first;
+        chihat::SpectrumStats best_stats = stats;
+        for (int rep = 0; rep < reps; ++rep) {
+          grid = chihat::CoefficientGrid{};
+          t0 = Clock::now();
+          grid = variant.coefficients(job.mesh, *frame, K, &stats);
+          if (since(t0) < best) best = since(t0), best_stats = stats;
+        }
+        double err = 0;
+        for (std::size_t i = 0; i < ks.size(); ++i) err = std::max(err, std::abs(grid->at(ks[i]) - ref[i]) / vf);
+        std::printf("| %s | %zu | %d | %.2f | %d / %d / %.2gM | %s | %s | %s | %s | %s | %.1e |\n", job.name.c_str(),
+                    job.mesh.triangles.size(), K, sg, best_stats.width, best_stats.fine_grid,
+                    static_cast<double>(best_stats.points) / 1e6, fmt_time(first).c_str(), fmt_time(best).c_str(),
+                    fmt_time(best_stats.seconds_spread).c_str(), fmt_time(best_stats.seconds_fft).c_str(),
+                    fmt_time(best_stats.seconds_low).c_str(), err);
+        std::fprintf(stderr, "  %s K=%d best call: setup %.3f s, plan %.3f s, spread %.3f s, fft %.3f s, low %.3f s, assemble %.3f s\n",
+                     job.name.c_str(), K, best_stats.seconds_setup, best_stats.seconds_plan, best_stats.seconds_spread,
+                     best_stats.seconds_fft, best_stats.seconds_low, best_stats.seconds_assemble);
+      }
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -243,34 +303,18 @@ int main(int argc, char** argv) {
   std::vector<double> sigmas;  // --sigma: engine-only rows, one per upsampling factor, same run
   int reps = 2;                // --reps: timed calls after the first in --sigma rows (0: first only)
   std::vector<std::string> names;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::puts("usage: spectrum_bench [--meshes DIR] [--K 16,32,64] [--sample N] [--million] [--sigma 2,2.5 [--reps N]] [MESH.ply ...]\n"
-                "  --sigma: only the engine, once per upsampling factor (side by side), errors on the exact sample;\n"
-                "  --reps: timed calls after the first (default 2; 0 = the first call only)");
-      return 0;
-    } else if (a == "--meshes" && i + 1 < argc) {
-      dir = argv[++i];
-    } else if (a == "--K" && i + 1 < argc) {
-      bands.clear();
-      std::stringstream ss(argv[++i]);
-      std::string item;
-      while (std::getline(ss, item, ',')) bands.push_back(std::atoi(item.c_str()));
-    } else if (a == "--sample" && i + 1 < argc) {
-      sample_size = std::atoi(argv[++i]);
-    } else if (a == "--million") {
-      million = true;
-    } else if (a == "--reps" && i + 1 < argc) {
-      reps = std::max(0, std::atoi(argv[++i]));
-    } else if (a == "--sigma" && i + 1 < argc) {
-      std::stringstream ss(argv[++i]);
-      std::string item;
-      while (std::getline(ss, item, ',')) sigmas.push_back(std::atof(item.c_str()));
-    } else {
-      names.push_back(a);
-    }
-  }
+  CLI::App app{"spectrum_bench: the full-spectrum engine against the paper's formula, voxels + FFT and the exact engine"};
+  app.add_option("--meshes", dir, "Directory of the meshes named")->capture_default_str();
+  app.add_option("--K", bands, "Comma-separated band limits K")->delimiter(',')->capture_default_str();
+  app.add_option("--sample", sample_size, "Coefficients in the exact sample")->capture_default_str();
+  app.add_flag("--million", million, "Add the million-triangle row");
+  app.add_option("--sigma", sigmas, "Only the engine, once per upsampling factor (side by side), errors on the exact sample")
+      ->delimiter(',');
+  app.add_option("--reps", reps, "Timed calls after the first in --sigma rows (0 = the first call only)")
+      ->capture_default_str();
+  app.add_option("meshes", names, "MESH.ply files (default: knight-1k, bob-11k, armadillo-86k)");
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
+  reps = std::max(0, reps);
   if (names.empty() && !million) names = {"knight-1k.ply", "bob-11k.ply", "armadillo-86k.ply"};
   const int threads = std::max(1, tbb::this_task_arena::max_concurrency());
   std::printf("spectrum_bench: %d threads; times are wall seconds for all (2K+1)^3 coefficients;\n"
@@ -281,11 +325,6 @@ int main(int argc, char** argv) {
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   }
   std::mt19937_64 rng(2024);
-  struct Job {
-    std::string name;
-    chihat::TriangleMesh mesh;
-    chihat::BoundingBox box;
-  };
   std::vector<Job> jobs;
   for (const std::string& name : names) {
     std::filesystem::path path = name;
@@ -306,55 +345,7 @@ int main(int argc, char** argv) {
     jobs.push_back({"igea-269k split4 (1.07M)", split4(solid->mesh), solid->report.bbox});
   }
   const chihat::SpectrumEngine engine;  // tolerance 1e-12, FFTW_MEASURE
-  if (!sigmas.empty()) {
-    // Lever comparison: the same meshes, K and exact sample; each engine variant timed best of
-    // two after a first call (planning), in one run so the machine's load is shared alike.
-    std::printf("| mesh | T | K | sigma | w / n / M | first | best | spread | fft | low | max err |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for (const Job& job : jobs) {
-      auto frame = chihat::ModelFrame::around(job.box);
-      if (!frame) return 1;
-      const chihat::ExactFrameEngine exact(job.mesh, *frame, *std::max_element(bands.begin(), bands.end()));
-      const double vf = exact.coefficients(std::vector<Wavenumber>{{0, 0, 0}})[0].real();
-      for (int K : bands) {
-        const auto ks = sample(K, sample_size, rng);
-        const auto ref = exact.coefficients(ks);
-        for (double sg : sigmas) {
-          chihat::SpectrumOptions o;
-          o.sigma = sg;
-          // FFTW_MEASURE planning of a new grid size costs up to ~25 s here: keep wisdom across runs.
-          if (const char* w = std::getenv("CHIHAT_FFTW_WISDOM")) o.fftw_wisdom_file = w;
-          const chihat::SpectrumEngine variant(o);
-          chihat::SpectrumStats stats;
-          auto t0 = Clock::now();
-          auto grid = variant.coefficients(job.mesh, *frame, K, &stats);
-          const double first = since(t0);
-          if (!grid) {
-            std::fprintf(stderr, "spectrum_bench: %s\n", grid.error().message.c_str());
-            return 1;
-          }
-          double best = first;
-          chihat::SpectrumStats best_stats = stats;
-          for (int rep = 0; rep < reps; ++rep) {
-            grid = chihat::CoefficientGrid{};
-            t0 = Clock::now();
-            grid = variant.coefficients(job.mesh, *frame, K, &stats);
-            if (since(t0) < best) best = since(t0), best_stats = stats;
-          }
-          double err = 0;
-          for (std::size_t i = 0; i < ks.size(); ++i) err = std::max(err, std::abs(grid->at(ks[i]) - ref[i]) / vf);
-          std::printf("| %s | %zu | %d | %.2f | %d / %d / %.2gM | %s | %s | %s | %s | %s | %.1e |\n", job.name.c_str(),
-                      job.mesh.triangles.size(), K, sg, best_stats.width, best_stats.fine_grid,
-                      static_cast<double>(best_stats.points) / 1e6, fmt_time(first).c_str(), fmt_time(best).c_str(),
-                      fmt_time(best_stats.seconds_spread).c_str(), fmt_time(best_stats.seconds_fft).c_str(),
-                      fmt_time(best_stats.seconds_low).c_str(), err);
-          std::fprintf(stderr, "  %s K=%d best call: setup %.3f s, plan %.3f s, spread %.3f s, fft %.3f s, low %.3f s, assemble %.3f s\n",
-                       job.name.c_str(), K, best_stats.seconds_setup, best_stats.seconds_plan, best_stats.seconds_spread,
-                       best_stats.seconds_fft, best_stats.seconds_low, best_stats.seconds_assemble);
-        }
-      }
-    }
-    return 0;
-  }
+  if (!sigmas.empty()) return sigma_rows(jobs, bands, sample_size, sigmas, reps, rng);
   for (const Job& job : jobs) {
     auto frame = chihat::ModelFrame::around(job.box);
     if (!frame) return 1;

@@ -17,11 +17,7 @@
 // reconstructed, plus bytes. Reconstruction alone (FFT, window, isosurface per level for bands
 // 8..64) is bench/recon_bench, tabled in docs/reconstruction.md; not repeated here.
 
-#include <poll.h>
 #include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -30,15 +26,15 @@
 #include <filesystem>
 #include <mutex>
 #include <optional>
-#include <random>
 #include <string>
 #include <vector>
 
-#include "chihat/client/stream_client.hpp"
+#include "bench_cli.hpp"
 #include "chihat/bands/bands.hpp"
+#include "chihat/client/stream_client.hpp"
 #include "chihat/recon/reconstruct.hpp"
-
-extern char** environ;
+#include "support/child_process.hpp"
+#include "support/temp_dir.hpp"
 
 namespace {
 
@@ -48,6 +44,7 @@ using Clock = std::chrono::steady_clock;
 
 double since(Clock::time_point t0, Clock::time_point t) { return std::chrono::duration<double>(t - t0).count(); }
 
+// chihat-server (CHIHAT_SERVER_PATH) over `models` with the cache in `cache`, on 127.0.0.1:0.
 class Server {
  public:
   Server(std::filesystem::path models, std::filesystem::path cache, int workers)
@@ -55,54 +52,24 @@ class Server {
   ~Server() { stop(); }
   // The port, or 0 when the server did not start.
   int start() {
-    int out[2];
-    if (pipe(out) != 0) return 0;
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-    posix_spawn_file_actions_addclose(&actions, out[0]);
-    std::vector<std::string> args = {CHIHAT_SERVER_PATH, "--models", models_.string(), "--cache-dir", cache_.string(),
-                                     "--port", "0", "--workers", std::to_string(workers_), "--rate-limit", "0",
-                                     "--max-band", "64", "--log-level", "error"};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const int rc = posix_spawn(&pid_, CHIHAT_SERVER_PATH, &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    close(out[1]);
-    if (rc != 0) {
-      close(out[0]);
+    if (!process_.start(chihat::test::command_line(
+            CHIHAT_SERVER_PATH, {"--models", models_.string(), "--cache-dir", cache_.string(), "--port", "0",
+                                 "--workers", std::to_string(workers_), "--rate-limit", "0", "--max-band", "64",
+                                 "--log-level", "error"}))) {
       return 0;
     }
-    std::string text;
-    char buf[512];
-    const std::string prefix = "listening on http://127.0.0.1:";
-    for (;;) {
-      pollfd p{out[0], POLLIN, 0};
-      if (poll(&p, 1, 60000) <= 0) break;
-      const ssize_t n = read(out[0], buf, sizeof buf);
-      if (n <= 0) break;
-      text.append(buf, static_cast<std::size_t>(n));
-      if (const auto at = text.find(prefix); at != std::string::npos && text.find('\n', at) != std::string::npos) {
-        close(out[0]);
-        return std::atoi(text.c_str() + at + prefix.size());
-      }
-    }
-    close(out[0]);
-    return 0;
+    return process_.wait_listening(std::chrono::seconds(60));
   }
+  // SIGTERM, then waits for the server to exit however long its shutdown takes.
   void stop() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGTERM);
-    int st = 0;
-    waitpid(pid_, &st, 0);
-    pid_ = -1;
+    process_.signal(SIGTERM);
+    process_.wait();
   }
 
  private:
   std::filesystem::path models_, cache_;
   int workers_;
-  pid_t pid_ = -1;
+  chihat::test::ChildProcess process_;
 };
 
 struct Row {
@@ -198,26 +165,20 @@ int main(int argc, char** argv) {
   std::filesystem::path mesh = std::filesystem::path(CHIHAT_SOURCE_DIR) / "tests/data/reference/knight-1k.ply";
   int top = 32, workers = 2, repeat = 3;
   std::string encoding_name = "float32";
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    const bool has = i + 1 < argc;
-    if (a == "--mesh" && has) mesh = argv[++i];
-    else if (a == "--bands" && has) top = std::atoi(argv[++i]);
-    else if (a == "--encoding" && has) encoding_name = argv[++i];
-    else if (a == "--server-workers" && has) workers = std::atoi(argv[++i]);
-    else if (a == "--repeat" && has) repeat = std::max(1, std::atoi(argv[++i]));
-    else {
-      std::fprintf(stderr, "usage: stream_bench [--mesh FILE] [--bands B] [--encoding E] [--server-workers N] [--repeat R]\n");
-      return 2;
-    }
-  }
+  CLI::App app{"stream_bench: end to end on loopback, from connect to the first level of detail and to band B"};
+  app.add_option("--mesh", mesh, "The model to stream")->capture_default_str();
+  app.add_option("--bands", top, "Last band B (2..64)")->capture_default_str();
+  app.add_option("--encoding", encoding_name, "float32, float64 or quantized16")->capture_default_str();
+  app.add_option("--server-workers", workers, "chihat-server --workers")->capture_default_str();
+  app.add_option("--repeat", repeat, "Runs of each warm row (best of R; at least 1)")->capture_default_str();
+  if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
+  repeat = std::max(1, repeat);
   auto encoding = parse_band_encoding(encoding_name);
   if (!encoding || top < 2 || top > 64 || workers < 1) {
     std::fprintf(stderr, "stream_bench: bad --encoding, --bands (2..64) or --server-workers\n");
     return 2;
   }
-  std::random_device rd;
-  const auto root = std::filesystem::temp_directory_path() / ("chihat-stream-bench-" + std::to_string(rd()));
+  const chihat::test::TempDir root("chihat-stream-bench-");
   const auto models = root / "models", cache = root / "cache";
   std::filesystem::create_directories(models);
   std::filesystem::create_directories(cache);
@@ -261,6 +222,5 @@ int main(int argc, char** argv) {
   }
   print("warm (disk cache, fresh server)", best(disk), top);
   rc |= !best(disk).error.empty();
-  std::filesystem::remove_all(root, ec);
   return rc;
 }
