@@ -29,21 +29,14 @@
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
 
-#include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
-#include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
-#include "net/server.hpp"
 #include "hostile_server.hpp"
-#include "net_test_client.hpp"
-#include "server_test_support.hpp"
 
 namespace chihat::server {
 namespace {
 
 using namespace test::net_test_names;
 using Ws = test::WsClient;
-using test::frame_header;
 using test::HostileServer;
 using test::RawTcp;
 using test::resident_bytes;

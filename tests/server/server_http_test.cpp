@@ -16,24 +16,15 @@
 #include <boost/beast/websocket.hpp>
 #include <google/protobuf/io/coded_stream.h>
 
-#include "chihat/bands/band_codec.hpp"
 #include "chihat/mesh/mesh_io.hpp"
-#include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
-#include "net/server.hpp"
 #include "live_server.hpp"
-#include "net_test_client.hpp"
-#include "server_test_support.hpp"
 
 namespace chihat::server {
 namespace {
 
 using namespace test::net_test_names;
 using test::collect;
-using test::decoded;
-using test::expect_library_values;
 using test::LiveServer;
-using test::StreamLog;
 
 TEST(LiveServer, HttpAgreesWithTheStreamAndRevalidates) {
   LiveServer server;

@@ -18,25 +18,15 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
-#include "chihat/bands/band_codec.hpp"
-#include "chihat/mesh/mesh_io.hpp"
-#include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
-#include "net/server.hpp"
 #include "live_server.hpp"
-#include "net_test_client.hpp"
 #include "support/child_process.hpp"
-#include "server_test_support.hpp"
 
 namespace chihat::server {
 namespace {
 
 using namespace test::net_test_names;
 using test::collect;
-using test::decoded;
-using test::expect_library_values;
 using test::LiveServer;
-using test::StreamLog;
 
 TEST(LiveServer, StuckClientIsDroppedAndOthersAreServed) {
   ServerLimits limits = test::test_limits();

@@ -19,14 +19,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
-#include "chihat/bands/band_codec.hpp"
-#include "chihat/mesh/mesh_io.hpp"
-#include "chihat/v1/chihat.pb.h"
-#include "core/wire.hpp"
-#include "net/server.hpp"
 #include "live_server.hpp"
-#include "net_test_client.hpp"
-#include "server_test_support.hpp"
 
 namespace chihat::server {
 namespace {
