@@ -12,6 +12,7 @@ add_library(chihat_server_core STATIC
   core/wire.cpp
   core/band_formats.cpp
   core/service.cpp
+  core/stream_protocol.cpp
   core/http_api.cpp
 )
 add_library(chihat::server_core ALIAS chihat_server_core)

@@ -1,0 +1,412 @@
+#include "core/stream_protocol.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <utility>
+
+#include "core/wire.hpp"
+
+namespace chihat::server {
+
+// `resolved` is touched only by the jobs, which run one at a time per stream; `cancelled` tells
+// a queued job that its stream has ended.
+struct StreamWork {
+  ModelPtr model;
+  Selection selection;
+  BandEncoding encoding = kDefaultBandEncoding;
+  std::atomic<bool> cancelled{false};
+  std::optional<ResolvedSource> resolved;
+};
+
+std::optional<Result<BandReady>> BandJob::run() const {
+  if (work->cancelled) return std::nullopt;
+  if (!work->resolved) {
+    auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
+    if (!resolved) return Result<BandReady>(resolved.error());
+    work->resolved.emplace(std::move(*resolved));
+  }
+  auto values = service->band(*work->model, work->resolved->source, band);
+  if (!values) return Result<BandReady>(values.error());
+  // Encoding and serializing here keeps the network threads to moving bytes.
+  v1::ServerMessage message;
+  auto filled = fill_band(**values, work->encoding, work->model->id, work->resolved->wire_selection_hash, stream.id,
+                          *message.mutable_band());
+  if (!filled) return Result<BandReady>(filled.error());
+  BandReady ready;
+  ready.payload_bytes = message.band().payload().size();
+  ready.message = std::make_shared<const std::string>(message.SerializeAsString());
+  return Result<BandReady>(std::move(ready));
+}
+
+namespace {
+
+std::shared_ptr<const std::string> serialized(const v1::ServerMessage& message) {
+  return std::make_shared<const std::string>(message.SerializeAsString());
+}
+
+double seconds_between(StreamProtocol::Clock::time_point from, StreamProtocol::Clock::time_point to) {
+  return std::chrono::duration<double>(to - from).count();
+}
+
+}  // namespace
+
+StreamProtocol::StreamProtocol(Service& service, std::string peer, std::function<Clock::time_point()> now)
+    : service_(service), peer_(std::move(peer)), now_(std::move(now)) {}
+
+StreamProtocol::~StreamProtocol() { abandon(nullptr); }
+
+StreamActions StreamProtocol::frame_received(std::string_view data, bool binary) {
+  StreamActions out;
+  service_.metrics().websocket_messages_received.fetch_add(1);
+  if (!binary) {
+    protocol_error("text frame: chihat.v1 frames are binary ClientMessages", out);
+    return out;
+  }
+  v1::ClientMessage message;
+  if (!message.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
+    protocol_error("frame is not a ClientMessage", out);
+  } else if (message.kind_case() == v1::ClientMessage::KIND_NOT_SET) {
+    protocol_error("empty ClientMessage", out);
+  } else if (!finished()) {
+    handle(message, out);
+  }
+  return out;
+}
+
+void StreamProtocol::protocol_error(const std::string& message, StreamActions& out) {
+  // Counted even once finished: the metric is about what the client sends.
+  service_.metrics().websocket_protocol_errors.fetch_add(1);
+  if (finished()) return;
+  send_error(v1::ERROR_CODE_PROTOCOL, message, nullptr, out);
+  if (++protocol_errors_ >= kMaxProtocolErrors) {
+    log(LogLevel::kInfo, peer_ + " websocket: " + std::to_string(protocol_errors_) + " malformed frames, closing with 1008");
+    abandon(&out);
+    close(CloseCode::kPolicyViolation, "too many malformed frames", out);
+  }
+}
+
+void StreamProtocol::handle(const v1::ClientMessage& message, StreamActions& out) {
+  switch (message.kind_case()) {
+    case v1::ClientMessage::kStreamRequest:
+      return open_stream(message.stream_request(), out);
+    case v1::ClientMessage::kCancelStream:
+      return cancel_stream(message.cancel_stream(), out);
+    case v1::ClientMessage::kUpdateStreamRange:
+      return update_stream(message.update_stream_range(), out);
+    case v1::ClientMessage::kGetModelInfo:
+      return model_info(message.get_model_info(), out);
+    case v1::ClientMessage::KIND_NOT_SET:
+      return;
+  }
+}
+
+std::uint64_t StreamProtocol::stream_rate(std::uint64_t client_rate) const {
+  const std::uint64_t server_rate = service_.limits().max_stream_bytes_per_second;
+  if (client_rate == 0) return server_rate;
+  return server_rate == 0 ? client_rate : std::min(client_rate, server_rate);
+}
+
+// One refusal after another, in the order clients see documented (docs/server.md); the
+// function is the list of those checks, so it stays whole.
+void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions& out) {
+  const ServerLimits& limits = service_.limits();
+  const std::uint32_t id = request.stream_id();
+  auto refuse = [&](v1::ErrorCode code, const std::string& message) {
+    service_.metrics().streams_refused.fetch_add(1);
+    send_error(code, message, &id, out);
+  };
+  if (auto it = streams_.find(id); it != streams_.end()) {
+    // The id's stream ends here with the Error, so "every stream ends with one EndOfStream or
+    // one Error" still holds for a client that reused an open id.
+    it->second.work->cancelled = true;
+    erase_stream(it, out);
+    return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, "stream id " + std::to_string(id) + " is already open");
+  }
+  if (!service_.ready()) return refuse(v1::ERROR_CODE_OVERLOADED, "server is shutting down");
+  if (!service_.rate_limiter().allow(peer_)) {
+    service_.metrics().rate_limited.fetch_add(1);
+    return refuse(v1::ERROR_CODE_OVERLOADED, "too many requests from this address; slow down");
+  }
+  ModelPtr model = service_.catalog().find(request.model_id());
+  if (!model) return refuse(v1::ERROR_CODE_NOT_FOUND, "no model '" + request.model_id().substr(0, 64) + "'");
+  if (request.first_band() > request.last_band()) {
+    return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, "first_band above last_band");
+  }
+  if (request.last_band() > static_cast<std::uint32_t>(limits.max_band)) {
+    return refuse(v1::ERROR_CODE_LIMIT, "last_band " + std::to_string(request.last_band()) +
+                                            " above this server's max_band " + std::to_string(limits.max_band));
+  }
+  auto encoding = encoding_from_proto(request.encoding());
+  if (!encoding) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, encoding.error().message);
+  auto selection = selection_from_proto(request.selection());
+  if (!selection) return refuse(to_proto(selection.error().code), selection.error().message);
+  SelectionOptions selection_options;
+  selection_options.max_indices = limits.max_selection_items;
+  if (auto valid = validate(*selection, selection_options); !valid) {
+    return refuse(to_proto(valid.error().code), valid.error().message);
+  }
+  if (streams_.size() >= limits.max_streams_per_connection) {
+    return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_connection) +
+                                                 " open streams per connection");
+  }
+  if (!service_.try_open_stream()) {
+    return refuse(v1::ERROR_CODE_OVERLOADED, "server at its limit of " + std::to_string(limits.max_streams) +
+                                                 " open streams; retry later");
+  }
+  Stream stream;
+  stream.serial = next_serial_++;
+  stream.work = std::make_shared<StreamWork>();
+  stream.work->model = model;
+  stream.work->selection = std::move(*selection);
+  stream.work->encoding = *encoding;
+  stream.next_band = static_cast<int>(request.first_band());
+  stream.last_band = static_cast<int>(request.last_band());
+  stream.bytes_per_second = stream_rate(request.max_bytes_per_second());
+  stream.opened = now_();
+  stream.next_send = stream.opened;
+  streams_.emplace(id, std::move(stream));
+  ++streams_opened_;
+  log(LogLevel::kInfo, peer_ + " stream " + std::to_string(id) + " open: model " + model->id + " bands " +
+                           std::to_string(request.first_band()) + ".." + std::to_string(request.last_band()) + " " +
+                           to_string(*encoding) + (request.has_selection() ? " (selection)" : ""));
+  v1::ServerMessage info;
+  fill_model_info(*model, limits.max_band, *info.mutable_model_info());
+  send(serialized(info), true, out);
+  schedule(id, out);
+}
+
+void StreamProtocol::cancel_stream(const v1::CancelStream& request, StreamActions& out) {
+  if (!streams_.count(request.stream_id())) {
+    // No stream_id in the Error: the id is not open (it may have just ended), and an Error
+    // carrying it would look like a second end of that stream.
+    return send_error(v1::ERROR_CODE_NOT_FOUND, "cancel: stream " + std::to_string(request.stream_id()) + " is not open",
+                      nullptr, out);
+  }
+  service_.metrics().streams_cancelled.fetch_add(1);
+  finish_stream(request.stream_id(), true, out);
+}
+
+void StreamProtocol::update_stream(const v1::UpdateStreamRange& request, StreamActions& out) {
+  auto it = streams_.find(request.stream_id());
+  if (it == streams_.end()) {
+    return send_error(v1::ERROR_CODE_NOT_FOUND, "update: stream " + std::to_string(request.stream_id()) + " is not open",
+                      nullptr, out);
+  }
+  const int max_band = service_.limits().max_band;
+  if (request.last_band() > static_cast<std::uint32_t>(max_band)) {
+    // The stream goes on unchanged, so the Error does not carry its id.
+    return send_error(v1::ERROR_CODE_LIMIT, "update of stream " + std::to_string(request.stream_id()) + ": last_band " +
+                                                std::to_string(request.last_band()) + " above max_band " +
+                                                std::to_string(max_band),
+                      nullptr, out);
+  }
+  Stream& stream = it->second;
+  stream.last_band = static_cast<int>(request.last_band());
+  if (request.has_max_bytes_per_second()) stream.bytes_per_second = stream_rate(request.max_bytes_per_second());
+  if (stream.last_band < stream.next_band) return finish_stream(request.stream_id(), false, out);
+  schedule(request.stream_id(), out);
+}
+
+void StreamProtocol::model_info(const v1::GetModelInfo& request, StreamActions& out) {
+  ModelPtr model = service_.catalog().find(request.model_id());
+  if (!model) {
+    return send_error(v1::ERROR_CODE_NOT_FOUND, "no model '" + request.model_id().substr(0, 64) + "'", nullptr, out);
+  }
+  v1::ServerMessage info;
+  fill_model_info(*model, service_.limits().max_band, *info.mutable_model_info());
+  send(serialized(info), true, out);
+}
+
+void StreamProtocol::schedule(std::uint32_t id, StreamActions& out) {
+  auto it = streams_.find(id);
+  if (it == streams_.end() || finished()) return;
+  Stream& stream = it->second;
+  if (stream.computing || stream.next_band > stream.last_band) return;
+  if (queued_bytes_ >= service_.limits().send_queue_bytes) {
+    stream.waiting_for_queue = true;
+    return;
+  }
+  stream.waiting_for_queue = false;
+  stream.computing = true;  // the job, or until then the rate timer, holds the stream's turn
+  if (stream.bytes_per_second > 0 && now_() < stream.next_send) {
+    out.push_back(stream_action::ArmTimer{StreamRef{id, stream.serial}, stream.next_send});
+    return;
+  }
+  out.push_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.work, &service_}});
+}
+
+StreamActions StreamProtocol::timer_fired(StreamRef ref) {
+  StreamActions out;
+  auto it = streams_.find(ref.id);
+  if (it == streams_.end() || it->second.serial != ref.serial) return out;
+  it->second.computing = false;
+  schedule(ref.id, out);
+  return out;
+}
+
+StreamActions StreamProtocol::job_refused(const BandJob& job) {
+  StreamActions out;
+  auto it = streams_.find(job.stream.id);
+  if (it != streams_.end() && it->second.serial == job.stream.serial) {
+    fail_stream(job.stream.id, v1::ERROR_CODE_OVERLOADED, "server is shutting down", out);
+  }
+  return out;
+}
+
+StreamActions StreamProtocol::band_computed(const BandJob& job, Result<BandReady> ready) {
+  StreamActions out;
+  const std::uint32_t id = job.stream.id;
+  auto it = streams_.find(id);
+  // Cancelled, lowered below this band, or the id reused by a newer stream: drop the result.
+  if (it == streams_.end() || it->second.serial != job.stream.serial || finished()) return out;
+  Stream& stream = it->second;
+  stream.computing = false;
+  if (!ready) {
+    const Error& e = ready.error();
+    fail_stream(id, to_proto(e.code), e.message, out);
+    return out;
+  }
+  if (job.band != stream.next_band) {
+    schedule(id, out);
+    return out;
+  }
+  const auto now = now_();
+  Metrics& metrics = service_.metrics();
+  metrics.bands_sent.fetch_add(1);
+  metrics.band_payload_bytes.fetch_add(ready->payload_bytes);
+  if (stream.bands_sent == 0) {
+    char line[256];
+    std::snprintf(line, sizeof line, " stream %u: first band %d after %.1f ms", id, job.band,
+                  seconds_between(stream.opened, now) * 1000);
+    log(LogLevel::kDebug, peer_ + line);
+  }
+  ++stream.bands_sent;
+  stream.payload_bytes += ready->payload_bytes;
+  ++stream.next_band;
+  if (stream.bytes_per_second > 0) {
+    const auto spacing = std::chrono::duration<double>(static_cast<double>(ready->payload_bytes) /
+                                                       static_cast<double>(stream.bytes_per_second));
+    stream.next_send = std::max(stream.next_send, now) + std::chrono::duration_cast<Clock::duration>(spacing);
+  }
+  send(std::move(ready->message), false, out);
+  if (stream.next_band > stream.last_band) {
+    finish_stream(id, false, out);
+  } else {
+    schedule(id, out);
+  }
+  return out;
+}
+
+void StreamProtocol::finish_stream(std::uint32_t id, bool cancelled, StreamActions& out) {
+  auto it = streams_.find(id);
+  if (it == streams_.end()) return;
+  Stream& stream = it->second;
+  stream.work->cancelled = true;
+  v1::ServerMessage message;
+  auto* end = message.mutable_end_of_stream();
+  end->set_stream_id(id);
+  end->set_bands_sent(stream.bands_sent);
+  end->set_bytes_sent(stream.payload_bytes);
+  end->set_cancelled(cancelled);
+  char line[256];
+  std::snprintf(line, sizeof line, " stream %u %s: %u band(s), %llu payload bytes in %.3fs", id,
+                cancelled ? "cancelled" : "done", stream.bands_sent,
+                static_cast<unsigned long long>(stream.payload_bytes), seconds_between(stream.opened, now_()));
+  log(LogLevel::kInfo, peer_ + line);
+  erase_stream(it, out);
+  send(serialized(message), true, out);
+}
+
+void StreamProtocol::fail_stream(std::uint32_t id, v1::ErrorCode code, const std::string& message, StreamActions& out) {
+  auto it = streams_.find(id);
+  if (it == streams_.end()) return;
+  it->second.work->cancelled = true;
+  log(LogLevel::kInfo, peer_ + " stream " + std::to_string(id) + " failed: " + message);
+  erase_stream(it, out);
+  send_error(code, message, &id, out);
+}
+
+void StreamProtocol::erase_stream(Streams::iterator it, StreamActions& out) {
+  out.push_back(stream_action::CancelTimer{it->first});
+  streams_.erase(it);
+  service_.close_stream();
+}
+
+// `out` null: from the destructor, where nobody performs actions any more.
+void StreamProtocol::abandon(StreamActions* out) {
+  for (auto& [id, stream] : streams_) {
+    stream.work->cancelled = true;
+    if (out) out->push_back(stream_action::CancelTimer{id});
+    service_.close_stream();
+  }
+  streams_.clear();
+}
+
+void StreamProtocol::send_error(v1::ErrorCode code, const std::string& message, const std::uint32_t* stream_id,
+                                StreamActions& out) {
+  send(std::make_shared<const std::string>(serialized_error(code, message, stream_id)), true, out);
+}
+
+void StreamProtocol::send(std::shared_ptr<const std::string> bytes, bool control, StreamActions& out) {
+  if (finished()) return;
+  const std::size_t limit = service_.limits().send_queue_bytes;
+  // Bands are only produced below the bound; replies to the client's own messages are not, so
+  // a client that sends requests without reading would grow the queue without this cap.
+  if (control && queued_bytes_ + bytes->size() > 2 * limit) return drop("send queue over its bound", out);
+  queued_bytes_ += bytes->size();
+  out.push_back(stream_action::Send{std::move(bytes)});
+}
+
+StreamActions StreamProtocol::frame_written(std::size_t bytes) {
+  StreamActions out;
+  queued_bytes_ -= std::min(bytes, queued_bytes_);
+  if (queued_bytes_ >= service_.limits().send_queue_bytes) return out;
+  std::vector<std::uint32_t> waiting;
+  for (const auto& [id, stream] : streams_) {
+    if (stream.waiting_for_queue) waiting.push_back(id);
+  }
+  for (std::uint32_t id : waiting) schedule(id, out);
+  return out;
+}
+
+void StreamProtocol::frames_discarded(std::size_t bytes) { queued_bytes_ -= std::min(bytes, queued_bytes_); }
+
+StreamActions StreamProtocol::send_stalled() {
+  StreamActions out;
+  drop("no write progress within send_stall_timeout", out);
+  return out;
+}
+
+StreamActions StreamProtocol::shutdown() {
+  StreamActions out;
+  if (finished()) return out;
+  abandon(&out);
+  close(CloseCode::kGoingAway, "server shutting down", out);
+  return out;
+}
+
+void StreamProtocol::transport_closed() {
+  cut_ = true;
+  abandon(nullptr);
+}
+
+void StreamProtocol::close(CloseCode code, const char* reason, StreamActions& out) {
+  closing_ = true;
+  out.push_back(stream_action::Close{code, reason});
+}
+
+// Allowed while a close waits for the write in flight: a stalled write would hold it forever.
+void StreamProtocol::drop(const char* why, StreamActions& out) {
+  if (cut_) return;
+  service_.metrics().clients_dropped.fetch_add(1);
+  log(LogLevel::kWarn, peer_ + " websocket dropped: " + why + " (" + std::to_string(queued_bytes_) + " bytes queued, " +
+                           std::to_string(streams_.size()) + " stream(s))");
+  cut_ = true;
+  abandon(&out);
+  out.push_back(stream_action::Drop{why});
+}
+
+void StreamProtocol::log(LogLevel level, const std::string& message) const { service_.log(level, message); }
+
+}  // namespace chihat::server
