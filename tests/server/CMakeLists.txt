@@ -1,8 +1,9 @@
-# chihat_server_tests: the server's core without sockets (core_test.cpp) and the real server on
+# chihat_server_tests: the server's core without sockets (core_test.cpp, stream_protocol_test.cpp) and the real server on
 # 127.0.0.1:0 with Beast HTTP and WebSocket clients (server_test.cpp; the only TU with Beast's
 # client side), plus one child-process run of chihat-server for SIGTERM.
 add_executable(chihat_server_tests
   core_test.cpp
+  stream_protocol_test.cpp
   server_test.cpp
   hostile_network_test.cpp
 )
