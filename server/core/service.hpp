@@ -33,10 +33,11 @@ using LogSink = std::function<void(LogLevel, std::string_view)>;
 // A band computation expected to take longer than this is logged at info level when it starts
 // and ends (progress of long computations); shorter ones at debug level.
 inline constexpr std::chrono::milliseconds kLongComputation{1000};
-// Per-core cost of one triangle·coefficient, for the estimate above: the cache's vectorised
-// surface engine for whole models (measured 42 ns on bob-11k band 40, 2-core EPYC), the fan of
-// ExactTransform for selections (~150 ns).
-inline constexpr double kSecondsPerTriangleCoefficient = 50e-9;
+// Per-core cost of one triangle·coefficient, for that estimate only (it picks the log level). Whole
+// models go through ExactFrameEngine: 1.96–2.78 ns per pair on one core, 10k–270k triangles at
+// bands 16–64 (docs/exact-engine.md §6), taken as 3 ns. Selections take the fan of ExactTransform:
+// 61–376 ns per pair on one core in the same table ("fan 1t"); 150 ns sits inside that range.
+inline constexpr double kSecondsPerTriangleCoefficient = 3e-9;
 inline constexpr double kSecondsPerTriangleCoefficientFan = 150e-9;
 
 struct ServiceOptions {

@@ -107,8 +107,8 @@ std::uint64_t StreamProtocol::stream_rate(std::uint64_t client_rate) const {
   return server_rate == 0 ? client_rate : std::min(client_rate, server_rate);
 }
 
-// One refusal after another, in the order clients see documented (docs/server.md); the
-// function is the list of those checks, so it stays whole.
+// The checks run in this order (the refusals of docs/server.md, "WebSocket"); the first that
+// fails answers.
 void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions& out) {
   const ServerLimits& limits = service_.limits();
   const std::uint32_t id = request.stream_id();

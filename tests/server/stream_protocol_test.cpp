@@ -146,11 +146,16 @@ void expect_error(const v1::ServerMessage& m, v1::ErrorCode code, std::optional<
 
 class StreamProtocolTest : public ::testing::Test {
  protected:
-  void SetUp() override { make(test::test_limits()); }
-  void make(ServerLimits limits) {
+  void SetUp() override { restart([](ServerLimits&) {}); }
+  // A fresh Service (the test limits, then `change`) and Driver.
+  template <class Change>
+  Driver& restart(Change change) {
+    ServerLimits limits = test::test_limits();
+    change(limits);
     driver_.reset();  // before the Service it references
     service_ = test::make_service(dir_, test::test_options(limits));
     driver_ = std::make_unique<Driver>(*service_);
+    return *driver_;
   }
   std::int64_t open_slots() const { return service_->metrics().streams_open.load(); }
   // A single refusal of `message`: one Error with the stream id, no job, no stream more open.
@@ -234,10 +239,10 @@ TEST_F(StreamProtocolTest, EveryRefusalCarriesTheStreamIdAndItsCode) {
 }
 
 TEST_F(StreamProtocolTest, StreamLimitsPerConnectionAndPerServer) {
-  ServerLimits limits = test::test_limits();
-  limits.max_streams_per_connection = 2;
-  limits.max_streams = 3;
-  make(limits);
+  restart([](ServerLimits& limits) {
+    limits.max_streams_per_connection = 2;
+    limits.max_streams = 3;
+  });
   driver_->client(stream_request(1, 0, 1));
   driver_->client(stream_request(2, 0, 1));
   driver_->take();
@@ -254,10 +259,10 @@ TEST_F(StreamProtocolTest, StreamLimitsPerConnectionAndPerServer) {
 }
 
 TEST_F(StreamProtocolTest, StreamOpensTakeRateLimiterTokens) {
-  ServerLimits limits = test::test_limits();
-  limits.requests_per_second = 0.001;
-  limits.request_burst = 1;
-  make(limits);
+  restart([](ServerLimits& limits) {
+    limits.requests_per_second = 0.001;
+    limits.request_burst = 1;
+  });
   driver_->client(stream_request(1, 0, 0));
   ASSERT_EQ(driver_->take().at(0).kind_case(), v1::ServerMessage::kModelInfo);
   expect_refusal(stream_request(2, 0, 0), v1::ERROR_CODE_OVERLOADED);
@@ -409,17 +414,14 @@ TEST_F(StreamProtocolTest, MalformedFramesAreProtocolErrorsUntilTheSixteenthClos
 }
 
 TEST_F(StreamProtocolTest, NextBandWaitsForRoomInTheSendQueue) {
-  ServerLimits limits = test::test_limits();
-  limits.send_queue_bytes = 1024;
-  make(limits);
-  Driver& d = *driver_;
+  Driver& d = restart([](ServerLimits& limits) { limits.send_queue_bytes = 1024; });
   auto request = stream_request(1, 6, 8);
   request.mutable_stream_request()->set_encoding(v1::ENCODING_FLOAT64);  // band 6: > 1 KiB
   d.client(request);
   d.run_jobs();
   auto got = d.take();
   ASSERT_EQ(got.size(), 2u);  // ModelInfo, band 6
-  EXPECT_GT(d.protocol.queued_bytes(), limits.send_queue_bytes);
+  EXPECT_GT(d.protocol.queued_bytes(), service_->limits().send_queue_bytes);
   EXPECT_TRUE(d.jobs.empty()) << "no band prepared while the queue is over its bound";
   d.write_all();
   ASSERT_EQ(d.jobs.size(), 1u);
@@ -428,25 +430,19 @@ TEST_F(StreamProtocolTest, NextBandWaitsForRoomInTheSendQueue) {
 }
 
 TEST_F(StreamProtocolTest, ControlRepliesPastTwiceTheQueueBoundDropTheClient) {
-  ServerLimits limits = test::test_limits();
-  limits.send_queue_bytes = 1024;
-  make(limits);
-  Driver& d = *driver_;
+  Driver& d = restart([](ServerLimits& limits) { limits.send_queue_bytes = 1024; });
   d.client(stream_request(1, 0, 0));
   for (int i = 0; i < 200 && !d.drop; ++i) d.client(model_info(kModel));
   ASSERT_TRUE(d.drop.has_value());
   EXPECT_STREQ(d.drop->reason, "send queue over its bound");
-  EXPECT_LE(d.protocol.queued_bytes(), 2 * limits.send_queue_bytes);
+  EXPECT_LE(d.protocol.queued_bytes(), 2 * service_->limits().send_queue_bytes);
   EXPECT_TRUE(d.protocol.finished());
   EXPECT_EQ(open_slots(), 0);
   EXPECT_EQ(service_->metrics().clients_dropped.load(), 1u);
 }
 
 TEST_F(StreamProtocolTest, RateSpacesBandsByPayloadOverTheSmallerOfClientAndServerRates) {
-  ServerLimits limits = test::test_limits();
-  limits.max_stream_bytes_per_second = 10'000;
-  make(limits);
-  Driver& d = *driver_;
+  Driver& d = restart([](ServerLimits& limits) { limits.max_stream_bytes_per_second = 10'000; });
   auto request = stream_request(2, 3, 5);
   request.mutable_stream_request()->set_max_bytes_per_second(50'000);  // the server's 10 kB/s wins
   d.client(request);
