@@ -56,6 +56,9 @@ StreamProtocol::StreamProtocol(Service& service, std::string peer, std::function
 
 StreamProtocol::~StreamProtocol() { abandon(nullptr); }
 
+// Once finished, frames are still counted but not acted on. (Before StreamProtocol, a frame read
+// while the close frame waited behind a write could still open a stream, which nothing was sent
+// for; now it opens none.)
 StreamActions StreamProtocol::frame_received(std::string_view data, bool binary) {
   StreamActions out;
   service_.metrics().websocket_messages_received.fetch_add(1);

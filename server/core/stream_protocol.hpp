@@ -14,7 +14,8 @@
 // stream, back-pressure (a stream asks for its next band only while fewer than send_queue_bytes
 // are queued; a control reply past twice that drops the client) and the per-stream byte rate.
 // Once it has asked for a close or a drop, or been told the transport is gone, it is finished:
-// no further action but the release of its streams.
+// it sends and schedules nothing more (a Close may still be followed by a Drop, for a write that
+// stalls in front of the close frame).
 //
 // Ownership: the session owns one; it references the Service, which outlives it. BandJob owns a
 // share of its stream's state, so a job may outlive the protocol.
