@@ -35,8 +35,15 @@ add_library(chihat_server_net STATIC
 add_library(chihat::server_net ALIAS chihat_server_net)
 target_link_libraries(chihat_server_net PUBLIC chihat::server_core PRIVATE spdlog::spdlog chihat::warnings)
 
-add_executable(chihat-server main.cpp config_file.cpp)
-target_link_libraries(chihat-server PRIVATE chihat::server_net spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json
+# The --config reader (CLI11's INI/TOML reader or a JSON object), a library of its own so that
+# tests/server/config_file_test.cpp drives the same code.
+add_library(chihat_server_config STATIC config_file.cpp)
+add_library(chihat::server_config ALIAS chihat_server_config)
+target_include_directories(chihat_server_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(chihat_server_config PUBLIC CLI11::CLI11 PRIVATE nlohmann_json::nlohmann_json chihat::warnings)
+
+add_executable(chihat-server main.cpp)
+target_link_libraries(chihat-server PRIVATE chihat::server_net chihat::server_config spdlog::spdlog CLI11::CLI11
                                             chihat::warnings)
 target_compile_definitions(chihat-server PRIVATE CHIHAT_VERSION="${PROJECT_VERSION}")
 install(TARGETS chihat-server RUNTIME DESTINATION bin)

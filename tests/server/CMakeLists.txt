@@ -9,9 +9,11 @@ add_executable(chihat_server_tests
   server_lifecycle_test.cpp
   hostile_network_test.cpp
   hostile_http_test.cpp
+  config_file_test.cpp
 )
 target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
-                                                  GTest::gtest GTest::gtest_main chihat::test_support chihat::warnings)
+                                                  GTest::gtest GTest::gtest_main chihat::test_support chihat::server_config
+                                                  chihat::warnings)
 target_include_directories(chihat_server_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_server_tests PRIVATE
   CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
