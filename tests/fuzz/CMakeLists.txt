@@ -27,6 +27,7 @@ chihat_fuzz_target(fuzz_server_message fuzz_server_message.cpp chihat::server_co
 
 add_executable(chihat_fuzz_seeds make_seeds.cpp)
 target_link_libraries(chihat_fuzz_seeds PRIVATE chihat::server_core chihat::warnings)
+target_include_directories(chihat_fuzz_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(chihat_fuzz_seeds PRIVATE CHIHAT_FUZZ_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 
 add_custom_target(chihat_fuzz DEPENDS ${CHIHAT_FUZZ_TARGETS} chihat_fuzz_seeds)

@@ -22,6 +22,7 @@
 #include "chihat/wire/wire.hpp"
 #include "core/model_wire.hpp"
 #include "fuzz_support.hpp"
+#include "support/client_messages.hpp"
 
 using namespace chihat;
 namespace fs = std::filesystem;
@@ -153,26 +154,15 @@ void mesh_seeds() {
   }
 }
 
-v1::ClientMessage stream(std::uint32_t id, const char* model, std::uint32_t first, std::uint32_t last, v1::Encoding e) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(first);
-  r->set_last_band(last);
-  r->set_encoding(e);
-  return m;
-}
-
 void message_seeds() {
   std::vector<v1::ClientMessage> client;
-  client.push_back(stream(1, "cube", 0, 3, v1::ENCODING_FLOAT64));
-  client.push_back(stream(2, "tet", 1, 2, v1::ENCODING_FLOAT32));
-  client.push_back(stream(3, "cube", 2, 2, v1::ENCODING_QUANTIZED16));
-  client.push_back(stream(4, "tet", 3, 1, v1::ENCODING_UNSPECIFIED));
-  client.push_back(stream(5, "cube", 0, 999, v1::ENCODING_FLOAT64));
+  client.push_back(test::stream_request(1, "cube", 0, 3, v1::ENCODING_FLOAT64));
+  client.push_back(test::stream_request(2, "tet", 1, 2, v1::ENCODING_FLOAT32));
+  client.push_back(test::stream_request(3, "cube", 2, 2, v1::ENCODING_QUANTIZED16));
+  client.push_back(test::stream_request(4, "tet", 3, 1, v1::ENCODING_UNSPECIFIED));
+  client.push_back(test::stream_request(5, "cube", 0, 999, v1::ENCODING_FLOAT64));
   {
-    auto m = stream(6, "cube", 0, 2, v1::ENCODING_FLOAT64);
+    auto m = test::stream_request(6, "cube", 0, 2, v1::ENCODING_FLOAT64);
     auto* t = m.mutable_stream_request()->mutable_selection()->mutable_triangles();
     for (std::uint32_t i : {0u, 3u, 5u}) t->add_indices(i);
     auto* range = t->add_ranges();
@@ -181,7 +171,7 @@ void message_seeds() {
     client.push_back(m);
   }
   {
-    auto m = stream(7, "cube", 1, 1, v1::ENCODING_FLOAT32);
+    auto m = test::stream_request(7, "cube", 1, 1, v1::ENCODING_FLOAT32);
     auto* box = m.mutable_stream_request()->mutable_selection()->mutable_box();
     box->mutable_min()->set_x(-1);
     box->mutable_min()->set_y(-1);
@@ -192,14 +182,14 @@ void message_seeds() {
     client.push_back(m);
   }
   {
-    auto m = stream(8, "tet", 0, 1, v1::ENCODING_FLOAT64);
+    auto m = test::stream_request(8, "tet", 0, 1, v1::ENCODING_FLOAT64);
     auto* sphere = m.mutable_stream_request()->mutable_selection()->mutable_sphere();
     sphere->mutable_centre()->set_x(0.2);
     sphere->set_radius(0.5);
     client.push_back(m);
   }
   {
-    auto m = stream(9, "cube", 0, 1, v1::ENCODING_FLOAT64);
+    auto m = test::stream_request(9, "cube", 0, 1, v1::ENCODING_FLOAT64);
     auto* f = m.mutable_stream_request()->mutable_selection()->mutable_frustum();
     f->mutable_eye()->set_z(5);
     f->mutable_direction()->set_z(-1);

@@ -13,6 +13,7 @@
 #include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/stream_protocol.hpp"
+#include "support/client_messages.hpp"
 #include "server_test_support.hpp"
 
 namespace chihat::server {
@@ -24,14 +25,9 @@ namespace action = stream_action;
 constexpr const char* kModel = "tetrahedron";
 constexpr const char* kPeer = "192.0.2.7";
 
+// The tests' stream requests: model kModel unless named, encoding left unset (float32).
 v1::ClientMessage stream_request(std::uint32_t id, std::uint32_t first, std::uint32_t last, const char* model = kModel) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(first);
-  r->set_last_band(last);
-  return m;
+  return chihat::test::stream_request(id, model, first, last, v1::ENCODING_UNSPECIFIED);
 }
 
 v1::ClientMessage cancel(std::uint32_t id) {

@@ -154,6 +154,17 @@ inline SolidMesh load_reference(const char* name) {
 // does not load.
 inline TriangleMesh reference_mesh(const char* name) { return load_reference(name).mesh; }
 
+#ifdef CHIHAT_SHARED_DIR
+// knight-1k (a 1k-triangle scan): from ../shared/meshes, else the copy in tests/data/reference.
+inline TriangleMesh load_knight() {
+  std::filesystem::path path = shared_dir() / "meshes" / "knight-1k.ply";
+  if (!std::filesystem::exists(path)) path = data_dir() / "reference" / "knight-1k.ply";
+  auto solid = load_solid(path);
+  if (!solid) ADD_FAILURE() << solid.error().message;
+  return solid ? std::move(solid->mesh) : TriangleMesh{};
+}
+#endif
+
 // The library's values of band b: fourier_coefficients of band_wavenumbers(b) over the fan of
 // `triangles` (all when empty) from the frame centre, as a server's values are defined
 // (proto/README.md). O(triangles × coefficients of the band).

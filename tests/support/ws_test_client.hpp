@@ -24,6 +24,7 @@
 #include <nlohmann/json.hpp>
 
 #include "chihat/v1/chihat.pb.h"
+#include "support/client_messages.hpp"
 
 namespace chihat::test {
 
@@ -170,21 +171,6 @@ inline HttpResult http_request(std::uint16_t port, http::verb method, const std:
   beast::flat_buffer buffer;
   out.ec = run_for(ioc, stream, [&](auto handler) { http::async_read(stream, buffer, out.response, std::move(handler)); });
   return out;
-}
-
-// A StreamRequest for model bands first..last (rate 0: the server's default rate).
-inline v1::ClientMessage stream_request(std::uint32_t id, const std::string& model, std::uint32_t first,
-                                        std::uint32_t last, v1::Encoding encoding = v1::ENCODING_FLOAT64,
-                                        std::uint64_t rate = 0) {
-  v1::ClientMessage m;
-  auto* r = m.mutable_stream_request();
-  r->set_stream_id(id);
-  r->set_model_id(model);
-  r->set_first_band(first);
-  r->set_last_band(last);
-  r->set_encoding(encoding);
-  r->set_max_bytes_per_second(rate);
-  return m;
 }
 
 }  // namespace chihat::test

@@ -22,13 +22,7 @@ namespace {
 
 constexpr int kPartitionBands = 6;  // bands 0..6: ~700 coefficients, quick in Debug
 
-TriangleMesh load_knight() {
-  std::filesystem::path path = test::shared_dir() / "meshes" / "knight-1k.ply";
-  if (!std::filesystem::exists(path)) path = test::data_dir() / "reference" / "knight-1k.ply";
-  auto solid = load_solid(path);
-  if (!solid) ADD_FAILURE() << solid.error().message;
-  return solid ? std::move(solid->mesh) : TriangleMesh{};
-}
+using test::load_knight;
 
 std::vector<Wavenumber> wavenumbers_up_to(int max_band) {
   std::vector<Wavenumber> ks;

@@ -19,13 +19,7 @@ namespace {
 
 constexpr int kEditBands = 8;
 
-TriangleMesh load_knight() {
-  std::filesystem::path path = test::shared_dir() / "meshes" / "knight-1k.ply";
-  if (!std::filesystem::exists(path)) path = test::data_dir() / "reference" / "knight-1k.ply";
-  auto solid = load_solid(path);
-  if (!solid) ADD_FAILURE() << solid.error().message;
-  return solid ? std::move(solid->mesh) : TriangleMesh{};
-}
+using test::load_knight;
 
 // The knight and its bands 0..8, computed once for the whole suite.
 struct Fixture {
