@@ -35,7 +35,6 @@ inline constexpr std::chrono::seconds kDefaultKeepAliveTimeout{60};         // i
 inline constexpr std::chrono::seconds kDefaultWebSocketIdleTimeout{300};    // no frame from client
 inline constexpr std::chrono::milliseconds kDefaultShutdownTimeout{5000};   // drain on SIGTERM
 inline constexpr std::size_t kDefaultMaxSelectionItems = 100'000;           // indices + ranges
-inline constexpr int kMaxModelIdLength = 64;
 
 struct ServerLimits {
   int max_band = kDefaultMaxBand;  // <= kMaxSupportedBand

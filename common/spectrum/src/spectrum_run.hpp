@@ -26,9 +26,9 @@ using Clock = std::chrono::steady_clock;
 inline double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 // Budget shares of the tolerance.
-constexpr double kQuadratureShare = 0.25, kNufftShare = 0.5, kLowShare = 0.25;
+inline constexpr double kQuadratureShare = 0.25, kNufftShare = 0.5, kLowShare = 0.25;
 // Per-thread fine grids are used (instead of colored bins) when the extra grids need at most this.
-constexpr std::size_t kPrivateGridBudget = std::size_t{96} << 20;
+inline constexpr std::size_t kPrivateGridBudget = std::size_t{96} << 20;
 
 // kInvalidArgument / kInvalidMesh / kLimit for what SpectrumEngine::coefficients refuses. O(V + T).
 Result<bool> check_spectrum_input(const TriangleMesh& mesh, int K, const SpectrumOptions& options);

@@ -23,13 +23,13 @@
 
 namespace chihat::spectrum_detail {
 
-constexpr double kPi = std::numbers::pi;
+inline constexpr double kPi = std::numbers::pi;
 // Pieces are at most this far (cells, max-norm) from their centroid: it bounds the footprint a
 // bin must leave to its neighbours, and keeps the rules small (spans <= ~20 rad at σ = 2).
-constexpr double kMaxPieceRadius = 3.0;
+inline constexpr double kMaxPieceRadius = 3.0;
 // The spreader's batches span at most this many cells per axis (spreader.cpp explains them);
 // the engine sorts the pieces of a bin by cells of this size so that batches fill up.
-constexpr double kBatchSpan = 3.0;
+inline constexpr double kBatchSpan = 3.0;
 
 struct PieceRef {
   std::uint32_t triangle;
@@ -176,7 +176,7 @@ CHIHAT_ALWAYS_INLINE void for_each_duffy_node(const Piece& piece, const RuleChoi
 
 // The widths with a compiled spreader, the only ones the cost model chooses from: fewer
 // instantiations keep the compile time of the three SIMD variants reasonable (27 instead of 45).
-constexpr int kSpreadWidths[] = {4, 6, 8, 10, 12, 13, 14, 15, 16};
+inline constexpr int kSpreadWidths[] = {4, 6, 8, 10, 12, 13, 14, 15, 16};
 
 // Spreads the pieces `refs` (all of one bin, or a contiguous chunk) into `grid` with the ES
 // kernel of job.width. One variant per instruction set, chosen once by CPU feature tests.

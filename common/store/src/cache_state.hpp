@@ -24,11 +24,11 @@ namespace chihat {
 namespace store_detail {
 
 // Temporaries younger than this may belong to a writer in another process sharing the directory.
-constexpr auto kStaleTemporaryAge = std::chrono::minutes(10);
+inline constexpr auto kStaleTemporaryAge = std::chrono::minutes(10);
 // Bookkeeping per memory entry beyond the values (list node, map node, id string).
-constexpr std::size_t kMemoryEntryOverhead = 128;
+inline constexpr std::size_t kMemoryEntryOverhead = 128;
 // While band files cannot be written, how often the condition is logged again.
-constexpr auto kFailureReportInterval = std::chrono::seconds(60);
+inline constexpr auto kFailureReportInterval = std::chrono::seconds(60);
 
 // The evaluator of one call, built on its first miss: the vectorised surface-form engine for a
 // whole (closed) model — measured 10–40x faster than the fan on 10k–86k triangles
