@@ -5,6 +5,8 @@ add_library(chihat_client_core STATIC
   core/src/text_forms.cpp
   core/src/lod_scheduler.cpp
   core/src/stream_client.cpp
+  core/src/stream_client_session.cpp
+  core/src/stream_client_connection.cpp
   core/src/model_info_http.cpp
 )
 add_library(chihat::client_core ALIAS chihat_client_core)
