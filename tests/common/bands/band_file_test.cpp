@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "chihat/bands/band_file.hpp"
+#include "chihat/base/byte_io.hpp"
 #include "chihat/bands/bands.hpp"
 #include "support/test_support.hpp"
 
@@ -36,9 +37,8 @@ std::string message_of(std::string_view bytes) {
   return r.error().message;
 }
 
-void put_u32(std::string& bytes, std::size_t offset, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) bytes[offset + i] = static_cast<char>((v >> (8 * i)) & 0xff);
-}
+// Overwrites the u32 at `offset` (the file's little-endian layout).
+void put_u32(std::string& bytes, std::size_t offset, std::uint32_t v) { store_le(bytes.data() + offset, v); }
 
 TEST(BandFile, RoundTripIsExact) {
   const ModelBands bands = sample_bands(6);
