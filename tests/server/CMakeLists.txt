@@ -33,4 +33,6 @@ target_compile_definitions(chihat_fault_tests PRIVATE
   CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
   CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
 add_dependencies(chihat_fault_tests chihat-server)
-gtest_discover_tests(chihat_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS "server;fault")
+# One label, server-fault: ctest -L takes a regex, so -L server and -L fault both select these
+# (a list "server;fault" is split by gtest_discover_tests's PROPERTIES and labelled nothing).
+gtest_discover_tests(chihat_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS server-fault)
