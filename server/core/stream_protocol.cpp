@@ -234,10 +234,10 @@ void StreamProtocol::schedule(std::uint32_t id, StreamActions& out) {
   stream.waiting_for_queue = false;
   stream.computing = true;  // the job, or until then the rate timer, holds the stream's turn
   if (stream.bytes_per_second > 0 && now_() < stream.next_send) {
-    out.push_back(stream_action::ArmTimer{StreamRef{id, stream.serial}, stream.next_send});
+    out.emplace_back(stream_action::ArmTimer{StreamRef{id, stream.serial}, stream.next_send});
     return;
   }
-  out.push_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.work, &service_}});
+  out.emplace_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.work, &service_}});
 }
 
 StreamActions StreamProtocol::timer_fired(StreamRef ref) {
@@ -332,7 +332,7 @@ void StreamProtocol::fail_stream(std::uint32_t id, v1::ErrorCode code, const std
 }
 
 void StreamProtocol::erase_stream(Streams::iterator it, StreamActions& out) {
-  out.push_back(stream_action::CancelTimer{it->first});
+  out.emplace_back(stream_action::CancelTimer{it->first});
   streams_.erase(it);
   service_.close_stream();
 }
@@ -341,7 +341,7 @@ void StreamProtocol::erase_stream(Streams::iterator it, StreamActions& out) {
 void StreamProtocol::abandon(StreamActions* out) {
   for (auto& [id, stream] : streams_) {
     stream.work->cancelled = true;
-    if (out) out->push_back(stream_action::CancelTimer{id});
+    if (out) out->emplace_back(stream_action::CancelTimer{id});
     service_.close_stream();
   }
   streams_.clear();
@@ -359,7 +359,7 @@ void StreamProtocol::send(std::shared_ptr<const std::string> bytes, bool control
   // a client that sends requests without reading would grow the queue without this cap.
   if (control && queued_bytes_ + bytes->size() > 2 * limit) return drop("send queue over its bound", out);
   queued_bytes_ += bytes->size();
-  out.push_back(stream_action::Send{std::move(bytes)});
+  out.emplace_back(stream_action::Send{std::move(bytes)});
 }
 
 StreamActions StreamProtocol::frame_written(std::size_t bytes) {
@@ -397,7 +397,7 @@ void StreamProtocol::transport_closed() {
 
 void StreamProtocol::close(CloseCode code, const char* reason, StreamActions& out) {
   closing_ = true;
-  out.push_back(stream_action::Close{code, reason});
+  out.emplace_back(stream_action::Close{code, reason});
 }
 
 // Allowed while a close waits for the write in flight: a stalled write would hold it forever.
@@ -408,7 +408,7 @@ void StreamProtocol::drop(const char* why, StreamActions& out) {
                            std::to_string(streams_.size()) + " stream(s))");
   cut_ = true;
   abandon(&out);
-  out.push_back(stream_action::Drop{why});
+  out.emplace_back(stream_action::Drop{why});
 }
 
 void StreamProtocol::log(LogLevel level, const std::string& message) const { service_.log(level, message); }
