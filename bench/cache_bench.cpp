@@ -42,6 +42,16 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using namespace chihat;
 
+// The solid in `path`, or nullptr after saying on stderr why it is skipped.
+std::shared_ptr<const TriangleMesh> load_bench_solid(const std::filesystem::path& path) {
+  auto solid = load_solid(path);
+  if (!solid) {
+    std::fprintf(stderr, "%s: %s\n", path.filename().c_str(), solid.error().message.c_str());
+    return nullptr;
+  }
+  return std::make_shared<const TriangleMesh>(std::move(solid->mesh));
+}
+
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 std::string format_seconds(double s, bool estimate) {
@@ -186,12 +196,8 @@ int fill_table(const std::vector<std::string>& names, const std::filesystem::pat
   std::printf("%-18s %7s %4s %8s | %11s %11s %9s | %-8s | %-7s | %s | %s\n", "mesh", "tris", "B", "coefs", "before",
               "after", "speedup", "path", "max err", "exact/pair (band B)", "model: exact  spectrum");
   for (const std::string& name : names) {
-    auto solid = load_solid(dir / name);
-    if (!solid) {
-      std::fprintf(stderr, "%s: %s\n", name.c_str(), solid.error().message.c_str());
-      continue;
-    }
-    auto mesh = std::make_shared<const TriangleMesh>(std::move(solid->mesh));
+    const auto mesh = load_bench_solid(dir / name);
+    if (!mesh) continue;
     auto frame = ModelFrame::around(bounding_box(*mesh));
     if (!frame) continue;
     auto source = make_model_source(mesh, *frame);
@@ -247,12 +253,8 @@ int main(int argc, char** argv) {
   std::vector<EditRow> edits;
 
   for (const std::string& name : names) {
-    auto solid = load_solid(dir / name);
-    if (!solid) {
-      std::fprintf(stderr, "%s: %s\n", name.c_str(), solid.error().message.c_str());
-      continue;
-    }
-    auto mesh = std::make_shared<const TriangleMesh>(std::move(solid->mesh));
+    const auto mesh = load_bench_solid(dir / name);
+    if (!mesh) continue;
     const std::size_t tris = mesh->triangles.size();
     auto frame = ModelFrame::around(bounding_box(*mesh));
     if (!frame) continue;
