@@ -114,7 +114,8 @@ std::vector<std::string> CoefficientCache::State::disk_evict_locked() {
   return problems;
 }
 
-BandPtr CoefficientCache::State::disk_load(const std::string& key_text, const std::string& digest, int band) {
+BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::string& key_text, const std::string& digest,
+                                           int band) {
   const std::string name = file_name(digest, band);
   const std::filesystem::path path = directory / name;
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -126,9 +127,9 @@ BandPtr CoefficientCache::State::disk_load(const std::string& key_text, const st
     return nullptr;
   }
   struct stat st {};
-  std::vector<std::byte> bytes;
+  std::string bytes;
   std::string reason;
-  const std::size_t expected = file_bytes(key_text.size(), band_size(band));
+  const std::size_t expected = file_bytes(key_text.size(), band);
   bool read_ok = ::fstat(fd, &st) == 0;
   if (read_ok) {
     // Never allocate what a damaged size field of the filesystem claims: one byte more than
@@ -142,13 +143,16 @@ BandPtr CoefficientCache::State::disk_load(const std::string& key_text, const st
     report("coefficient cache: " + path.string() + ": cannot read (" + errno_text(read_error) + ")");
     return nullptr;
   }
-  std::optional<BandValues> decoded = decode(bytes, key_text, band, reason);
+  EntryProblem problem = EntryProblem::kDamaged;
+  std::optional<BandValues> decoded = decode(bytes, key, key_text, band, problem, reason);
   if (!decoded) {
-    report("coefficient cache: " + path.string() + ": damaged file (" + reason + "); deleted, recomputing");
+    const bool damaged = problem == EntryProblem::kDamaged;
+    report("coefficient cache: " + path.string() + (damaged ? ": damaged file (" : ": outdated file (") + reason +
+           "); deleted, recomputing");
     ::unlink(path.c_str());
     std::lock_guard lock(mutex);
     disk_forget_locked(name);
-    ++stats.corrupt_files;
+    if (damaged) ++stats.corrupt_files;
     return nullptr;
   }
   // Refresh the mtime so least-recently-used order survives a restart; failure only costs order.
@@ -160,9 +164,15 @@ BandPtr CoefficientCache::State::disk_load(const std::string& key_text, const st
   return std::make_shared<const BandValues>(std::move(*decoded));
 }
 
-void CoefficientCache::State::disk_store(const std::string& key_text, const std::string& digest,
+void CoefficientCache::State::disk_store(const ModelKey& key, const std::string& key_text, const std::string& digest,
                                          const BandValues& values) {
-  const std::vector<std::byte> bytes = encode(key_text, values);
+  const Result<std::string> encoded = encode(key, key_text, values);
+  if (!encoded) {
+    report("coefficient cache: band " + std::to_string(values.band) + " of " + key_text + " not persisted (" +
+           encoded.error().message + ")");
+    return;
+  }
+  const std::string& bytes = *encoded;
   const std::string name = file_name(digest, values.band);
   std::uint64_t serial = 0;
   {
@@ -200,7 +210,7 @@ void CoefficientCache::State::disk_store(const std::string& key_text, const std:
              "reported at most once a minute)");
     }
   };
-  if (const auto failure = replace_file(path, temp, bytes, TemporaryMode::kExclusive)) {
+  if (const auto failure = replace_file(path, temp, std::as_bytes(std::span(bytes)), TemporaryMode::kExclusive)) {
     return fail(failure->step, failure->error);
   }
   std::vector<std::string> problems;

@@ -109,8 +109,9 @@ struct CoefficientCache::State {
   void disk_touch_locked(const std::string& name, std::uint64_t bytes);
   void disk_forget_locked(const std::string& name);
   std::vector<std::string> disk_evict_locked();
-  BandPtr disk_load(const std::string& key_text, const std::string& digest, int band);
-  void disk_store(const std::string& key_text, const std::string& digest, const BandValues& values);
+  BandPtr disk_load(const ModelKey& key, const std::string& key_text, const std::string& digest, int band);
+  void disk_store(const ModelKey& key, const std::string& key_text, const std::string& digest,
+                  const BandValues& values);
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, TransformSlot& slot);
   void consider_spectrum(const ModelSource& source, const ModelKey& key, int band, TransformSlot& slot);
   void prefetch(const ModelKey& key, int asked, const CoefficientGrid& grid);

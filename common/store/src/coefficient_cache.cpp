@@ -227,7 +227,7 @@ void CoefficientCache::State::prefetch(const ModelKey& key, int asked, const Coe
       memory_put_locked(id, values);
       ++stats.prefetched_bands;
     }
-    if (disk_enabled && !on_disk) disk_store(key_text, digest, *values);
+    if (disk_enabled && !on_disk) disk_store(key, key_text, digest, *values);
   }
 }
 
@@ -261,7 +261,7 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
   BandOrigin how = BandOrigin::kComputed;
   std::optional<Result<BandPtr>> result;
   try {
-    if (BandPtr loaded = disk_enabled ? disk_load(key_text, digest, band) : nullptr) {
+    if (BandPtr loaded = disk_enabled ? disk_load(key, key_text, digest, band) : nullptr) {
       how = BandOrigin::kDisk;
       result.emplace(std::move(loaded));
     } else {
@@ -295,7 +295,7 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
       state.flights.erase(id);
     }
   } unregister{*this, id};
-  if (how == BandOrigin::kComputed && result->ok() && disk_enabled) disk_store(key_text, digest, *result->value());
+  if (how == BandOrigin::kComputed && result->ok() && disk_enabled) disk_store(key, key_text, digest, *result->value());
   if (origin) *origin = how;
   return std::move(*result);
 }
@@ -361,7 +361,7 @@ Result<bool> CoefficientCache::put(const ModelKey& key, BandPtr values) {
     std::lock_guard lock(state_->mutex);
     state_->memory_put_locked(text + '#' + std::to_string(values->band), values);
   }
-  if (state_->disk_enabled) state_->disk_store(text, sha1_hex(text), *values);
+  if (state_->disk_enabled) state_->disk_store(key, text, sha1_hex(text), *values);
   return true;
 }
 
@@ -377,7 +377,7 @@ BandPtr CoefficientCache::find(const ModelKey& key, int b) {
     }
   }
   if (!state_->disk_enabled) return nullptr;
-  BandPtr loaded = state_->disk_load(text, sha1_hex(text), b);
+  BandPtr loaded = state_->disk_load(key, text, sha1_hex(text), b);
   if (loaded) {
     std::lock_guard lock(state_->mutex);
     ++state_->stats.disk_hits;

@@ -11,6 +11,7 @@
 
 #include "chihat/bands/band_file.hpp"
 #include "chihat/base/byte_io.hpp"
+#include "chihat/base/sha1.hpp"
 #include "chihat/bands/bands.hpp"
 #include "support/test_support.hpp"
 
@@ -69,15 +70,17 @@ TEST(BandFile, HeaderLayoutIsTheDocumentedOne) {
   ASSERT_TRUE(bytes.ok());
   const std::string& s = *bytes;
   EXPECT_EQ(s.substr(0, 8), "CHIHATBF");
-  EXPECT_EQ(s[8], 1);   // version
+  EXPECT_EQ(s[8], 2);   // version
   EXPECT_EQ(s[12], 0);  // float64
   double period;
   std::memcpy(&period, s.data() + 40, 8);  // little-endian hosts only; the test machine is one
   EXPECT_EQ(period, bands.frame.period());
   EXPECT_EQ(s[48], 3);  // bands 0..2
-  EXPECT_EQ(s[56], 0);  // band 0 header: index 0, one value, 16 bytes
-  EXPECT_EQ(s[60], 1);
-  EXPECT_EQ(s[64], 16);
+  EXPECT_EQ(s[52], 0);  // from band 0
+  EXPECT_EQ(s[56], 0);  // no key
+  EXPECT_EQ(s[60], 0);  // band 0 header: index 0, one value, 16 bytes
+  EXPECT_EQ(s[64], 1);
+  EXPECT_EQ(s[68], 16);
 }
 
 TEST(BandFile, LossyEncodingsRoundTripWithinTheirBounds) {
@@ -122,18 +125,25 @@ TEST(BandFile, DamageGetsAPreciseMessage) {
     return message_of(s);
   };
   EXPECT_NE(damaged([](std::string& s) { s[0] = 'X'; }).find("magic"), std::string::npos);
-  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 8, 2); }).find("version 2"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 8, 3); }).find("version 3"), std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { put_u32(s, 12, 7); }).find("unknown encoding 7"), std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { std::memset(s.data() + 40, 0, 8); }).find("invalid frame"),
             std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 0); }).find("band count 0"), std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 100000); }).find("band count 100000"), std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { put_u32(s, 48, 5); }).find("truncated"), std::string::npos);
-  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 52, 1); }).find("reserved"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 52, 600); }).find("offset 52: first band 600"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 52, 511); }).find("band count 4, expected 1..2 from band 511"),
+            std::string::npos);
+  // Bands 1..4 instead of 0..3: the size no longer matches.
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 52, 1); }).find("4 float64 bands from band 1 need"),
+            std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 56, 5000); }).find("offset 56: key of 5000 bytes"),
+            std::string::npos);
   // Band 1's header: after the file header and band 0 (16 + 16 bytes).
   const std::size_t band1 = kBandFileHeaderBytes + kBandFileBandHeaderBytes + 16;
   const std::string count = damaged([&](std::string& s) { put_u32(s, band1 + 4, 5); });
-  EXPECT_NE(count.find("band 1 header at offset 88: value count 5, expected " + std::to_string(band_size(1))),
+  EXPECT_NE(count.find("band 1 header at offset 92: value count 5, expected " + std::to_string(band_size(1))),
             std::string::npos)
       << count;
   EXPECT_NE(damaged([&](std::string& s) { put_u32(s, band1, 9); }).find("band index 9"), std::string::npos);
@@ -177,6 +187,60 @@ TEST(BandFile, FileErrorsNameTheFile) {
   bad.bands[2].pop_back();
   EXPECT_EQ(save_bands(bad, temp_path("bad.chb")).error().code, ErrorCode::kInvalidArgument);
   EXPECT_FALSE(std::filesystem::exists(temp_path("bad.chb")));
+}
+
+// A coefficient-cache entry (coefficient_cache.hpp) is a band file of one band with its key.
+TEST(BandFile, OneBandWithAKeyRoundTrips) {
+  const ModelBands bands = sample_bands(5);
+  const std::string key = "chihat-bands v1 mesh=abc selection=all";
+  auto bytes = encode_band_file(BandFileView{bands.frame, key, 5, std::span(&bands.bands[5], 1), BandEncoding::kFloat64});
+  ASSERT_TRUE(bytes.ok()) << bytes.error().message;
+  EXPECT_EQ(bytes->size(), band_file_size(BandEncoding::kFloat64, key.size(), 5, 1));
+  auto back = decode_band_file_contents(*bytes, "entry");
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->key, key);
+  EXPECT_EQ(back->first_band, 5);
+  ASSERT_EQ(back->bands.size(), 1u);
+  EXPECT_EQ(back->bands[0], bands.bands[5]);
+  EXPECT_EQ(back->frame.period(), bands.frame.period());
+  // Not a model file: those start at band 0.
+  auto model = decode_band_file(*bytes, "entry.chb");
+  ASSERT_FALSE(model.ok());
+  EXPECT_NE(model.error().message.find("entry.chb: holds bands 5..5, a model file starts at band 0"), std::string::npos)
+      << model.error().message;
+  // What the writer refuses: a band of the wrong size, a range past the last band, a huge key.
+  std::vector<std::vector<std::complex<double>>> short_band{bands.bands[4]};
+  EXPECT_EQ(encode_band_file(BandFileView{bands.frame, key, 5, short_band, BandEncoding::kFloat64}).error().code,
+            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(encode_band_file(BandFileView{bands.frame, key, kMaxSupportedBand + 1, std::span(&bands.bands[5], 1),
+                                          BandEncoding::kFloat64})
+                .error()
+                .code,
+            ErrorCode::kInvalidArgument);
+  const std::string huge(kMaxBandFileKeyBytes + 1, 'k');
+  EXPECT_EQ(encode_band_file(BandFileView{bands.frame, huge, 5, std::span(&bands.bands[5], 1), BandEncoding::kFloat64})
+                .error()
+                .code,
+            ErrorCode::kInvalidArgument);
+}
+
+// Files written before the format had a first band and a key (version 1: bands from 0, the
+// u32 at 52 reserved, no key length) are still read.
+TEST(BandFile, VersionOneFilesAreRead) {
+  const ModelBands bands = sample_bands(3);
+  auto v2 = encode_band_file(bands, BandEncoding::kFloat32);
+  ASSERT_TRUE(v2.ok());
+  std::string v1 = v2->substr(0, 56) + v2->substr(kBandFileHeaderBytes, v2->size() - kBandFileHeaderBytes - 20);
+  put_u32(v1, 8, 1);
+  const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(v1.data(), v1.size())));
+  v1.append(reinterpret_cast<const char*>(digest.data()), digest.size());
+  auto back = decode_band_file(v1, "old.chb");
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  auto same = decode_band_file(*v2, "new.chb");
+  ASSERT_TRUE(same.ok());
+  EXPECT_EQ(back->bands, same->bands);
+  put_u32(v1, 52, 1);
+  EXPECT_NE(message_of(v1).find("offset 52: reserved field is not 0"), std::string::npos) << message_of(v1);
 }
 
 }  // namespace

@@ -267,11 +267,11 @@ TEST(CoefficientCache, DamagedFilesAreReportedDeletedAndRecomputed) {
     std::ofstream out(p, std::ios::binary | std::ios::trunc);
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   };
-  // Band 1: one bit of a value flipped. Band 2: truncated. Band 3: one header byte (the band
-  // index). Band 4: the magic. Band 5: an extra byte appended.
+  // Band 1: one bit of a value flipped. Band 2: truncated. Band 3: one header byte (the first
+  // band field). Band 4: the magic. Band 5: an extra byte appended.
   rewrite(band_file(dir.path(), s, 1), [](std::string& b) { b[b.size() - 3] ^= 0x10; });
   rewrite(band_file(dir.path(), s, 2), [](std::string& b) { b.resize(b.size() - 17); });
-  rewrite(band_file(dir.path(), s, 3), [](std::string& b) { b[12] ^= 0x01; });
+  rewrite(band_file(dir.path(), s, 3), [](std::string& b) { b[52] ^= 0x01; });
   rewrite(band_file(dir.path(), s, 4), [](std::string& b) { b[0] = 'X'; });
   rewrite(band_file(dir.path(), s, 5), [](std::string& b) { b.push_back('\0'); });
 
@@ -308,6 +308,39 @@ TEST(CoefficientCache, DamagedFilesAreReportedDeletedAndRecomputed) {
   EXPECT_EQ(again.stats().disk_hits, 6u);
   EXPECT_EQ(again.stats().corrupt_files, 0u);
   EXPECT_TRUE(messages.empty());
+}
+
+// Entries are band files (band_file.hpp). One left by a cache from before that ("CHIHATCB",
+// same name) is replaced quietly: reported as outdated, not counted as damage.
+TEST(CoefficientCache, RetiredLayoutEntriesAreReplaced) {
+  TempDir dir;
+  const ModelSource s = source_of(small_mesh());
+  {
+    std::ofstream out(band_file(dir.path(), s, 2), std::ios::binary);
+    out << "CHIHATCB" << std::string(200, '\0');
+  }
+  std::vector<std::string> messages;
+  std::mutex m;
+  CacheOptions options;
+  options.disk_directory = dir.path();
+  options.diagnostics = [&](std::string_view line) {
+    std::lock_guard lock(m);
+    messages.emplace_back(line);
+  };
+  CoefficientCache cache(options);
+  BandOrigin origin = BandOrigin::kMemory;
+  auto r = cache.band(s, 2, &origin);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(origin, BandOrigin::kComputed);
+  EXPECT_EQ(cache.stats().corrupt_files, 0u);
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_NE(messages[0].find("outdated file (an entry in the retired CHIHATCB layout); deleted, recomputing"),
+            std::string::npos)
+      << messages[0];
+  std::ifstream in(band_file(dir.path(), s, 2), std::ios::binary);
+  std::string magic(8, '\0');
+  in.read(magic.data(), 8);
+  EXPECT_EQ(magic, "CHIHATBF") << "rewritten as a band file";
 }
 
 TEST(CoefficientCache, DiskBudgetEvictsOldestFilesFirst) {

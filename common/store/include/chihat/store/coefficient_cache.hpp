@@ -12,10 +12,10 @@
 // order of band_wavenumbers(b).
 //
 // Disk layout: one file per (key, band), "<sha1(key text)>-<band>.chb", written atomically
-// (temporary file in the same directory, write, fsync, rename, fsync of the directory). Header:
-// magic "CHIHATCB", u32 format version, i32 band, u64 count, u32 key length, the key text, and
-// the SHA-1 of the header and the payload; payload: count × (re, im) binary64, little-endian.
-// A file that fails any check (size, magic, version, key, band, count, checksum) is reported
+// (temporary file in the same directory, write, fsync, rename, fsync of the directory). Each is
+// a band file (band_file.hpp, the format of `chihat bands` too) holding that one band in float64,
+// the key's frame and the key text, SHA-1 checked.
+// A file that fails any check (size, magic, version, key, band, frame, checksum) is reported
 // through CacheOptions::diagnostics, deleted, recomputed and rewritten; it is never served.
 // Disk eviction removes the least recently used files first (file mtime, refreshed on a hit, so
 // the order survives restarts) once the directory holds more than disk_budget_bytes.
@@ -62,8 +62,10 @@
 
 namespace chihat {
 
-// Bumped whenever the disk format or the meaning of stored values changes: old files then no
-// longer match any key (and are reported and deleted when met).
+// Bumped whenever the meaning of stored values changes: old files then no longer match any key
+// (and are reported and deleted when met). It is part of the key text, hence of the HTTP ETags,
+// so a change of the file layout alone does not bump it: the band file carries its own version,
+// and entries in the layout before band files ("CHIHATCB") are deleted and recomputed when met.
 inline constexpr std::uint32_t kCoefficientCacheFormatVersion = 1;
 
 struct BandValues {
