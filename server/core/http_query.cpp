@@ -3,9 +3,12 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cstdio>
 #include <cstdlib>
 
+#include <boost/url/parse.hpp>
 #include <boost/url/pct_string_view.hpp>
+#include <boost/url/rfc/pchars.hpp>
 
 #include "chihat/base/text_parse.hpp"
 
@@ -45,46 +48,63 @@ MediaRange parse_media_range(std::string_view item, std::size_t order) {
   return range;
 }
 
+// Why Boost.URL refused `target` (its error says only "syntax error"), located: the first byte
+// that a path or query may not hold unescaped, or the first '%' without two hex digits.
+std::string describe_malformed_target(std::string_view target) {
+  const auto hex = [](char c) { return std::isxdigit(static_cast<unsigned char>(c)) != 0; };
+  for (std::size_t i = 0; i < target.size(); ++i) {
+    const char c = target[i];
+    if (c == '%') {
+      if (i + 2 < target.size() && hex(target[i + 1]) && hex(target[i + 2])) continue;
+      return "malformed percent-encoding at offset " + std::to_string(i) + " of the request target";
+    }
+    if (c == '/' || c == '?' || boost::urls::pchars(c)) continue;
+    char code[8];
+    std::snprintf(code, sizeof code, "0x%02x", static_cast<unsigned char>(c));
+    return std::string("request target: byte ") + code + " at offset " + std::to_string(i) +
+           " must be percent-encoded (RFC 3986)";
+  }
+  return "malformed request target";
+}
+
 }  // namespace
 
 std::optional<Target> parse_target(std::string_view target, std::string& problem) {
-  // Boost.URL's parse_origin_form is not used for the split: its RFC 3986 grammar refuses bytes
-  // that Beast admits into a target ('|', '{', '"', non-ASCII, a '%' in the path) and that the
-  // API answers specifically today (406 for format=a|b, 400 "model ids are ..." for an id with
-  // an escape). Boost.URL decodes the escapes (percent_decode).
-  Target out;
-  const std::size_t q = target.find('?');
-  const std::string_view path = target.substr(0, q);
-  if (path.empty() || path.front() != '/') {
+  // Boost.URL's origin-form grammar (RFC 9112 §3.2.1, RFC 3986) splits the path from the query
+  // and the query into parameters, and refuses what a URL may not hold unescaped; the API's own
+  // rules (no empty inner segment, at most kMaxQueryParameters, no parameter twice) sit on top.
+  if (target.empty() || target.front() != '/') {
     problem = "request target must be an absolute path";
     return std::nullopt;
   }
-  const auto segments = text::split(path.substr(1), '/');
-  for (std::size_t i = 0; i < segments.size(); ++i) {
-    if (!segments[i].empty()) {
-      out.segments.push_back(segments[i]);
-    } else if (i + 1 < segments.size()) {  // a trailing slash ("/v1/models/") is tolerated
+  const auto url = boost::urls::parse_origin_form(target);
+  if (!url) {
+    problem = describe_malformed_target(target);
+    return std::nullopt;
+  }
+  Target out;
+  // Segments stay encoded: a model id with an escape is not a model id (http_models.cpp).
+  const auto segments = url->encoded_segments();
+  std::size_t index = 0;
+  for (const boost::urls::pct_string_view segment : segments) {
+    ++index;
+    if (!segment.empty()) {
+      out.segments.emplace_back(segment.data(), segment.size());
+    } else if (index < segments.size()) {  // a trailing slash ("/v1/models/") is tolerated
       problem = "empty path segment";
       return std::nullopt;
     }
   }
-  if (q == std::string_view::npos) return out;
+  if (!url->has_query()) return out;
   std::size_t count = 0;
-  for (const std::string_view pair : text::split(target.substr(q + 1), '&')) {
-    if (pair.empty()) continue;
+  for (const boost::urls::param_pct_view param : url->encoded_params()) {
+    if (param.key.empty() && !param.has_value) continue;  // "a&&b", a trailing '&'
     if (++count > kMaxQueryParameters) {
       problem = "too many query parameters";
       return std::nullopt;
     }
-    const std::size_t eq = pair.find('=');
-    bool ok_key = true, ok_value = true;
-    std::string key = percent_decode(pair.substr(0, eq), ok_key);
-    std::string value = eq == std::string_view::npos ? std::string() : percent_decode(pair.substr(eq + 1), ok_value);
-    if (!ok_key || !ok_value) {
-      problem = "malformed percent-encoding in the query";
-      return std::nullopt;
-    }
-    if (!out.query.emplace(std::move(key), std::move(value)).second) {
+    // decode() leaves '+' alone (encoding_opts::space_as_plus is false), as the API documents.
+    if (!out.query.emplace(param.key.decode(), param.value.decode()).second) {
       problem = "query parameter given twice";
       return std::nullopt;
     }
@@ -155,14 +175,6 @@ Result<Wavenumber> parse_wavenumber(std::string_view text) {
     }
   }
   return k;
-}
-
-std::string percent_decode(std::string_view text, bool& ok) {
-  // make_pct_string_view checks the escapes only (any other byte passes, as Beast let it into
-  // the target); decode() leaves '+' alone by default, unlike Boost.URL's params views.
-  const auto escaped = boost::urls::make_pct_string_view(text);
-  ok = escaped.has_value();
-  return ok ? escaped->decode() : std::string();
 }
 
 bool etag_matches(std::string_view if_none_match, std::string_view etag) {

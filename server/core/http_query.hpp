@@ -30,8 +30,9 @@ struct Target {
 };
 
 // nullopt with `problem` set (the message of the 400) when the target is malformed: not an
-// absolute path, an empty inner segment, more than kMaxQueryParameters parameters, a bad %XX
-// escape, a parameter given twice. A trailing slash is tolerated.
+// absolute path, outside RFC 3986's origin form (a byte that must be escaped, a bad %XX escape:
+// Boost.URL's grammar, the offset named), an empty inner segment, more than
+// kMaxQueryParameters parameters, a parameter given twice. A trailing slash is tolerated.
 std::optional<Target> parse_target(std::string_view target, std::string& problem);
 
 // The decoded value of `name`, or null when absent; valid while `target` lives.
@@ -49,9 +50,6 @@ std::optional<BandFormat> negotiate(const Target& target, std::string_view accep
 
 // "l,m,n" with each |component| <= 1'000'000 (a bound far above any servable band).
 Result<Wavenumber> parse_wavenumber(std::string_view text);
-
-// %XX escapes decoded (no '+' for space); ok = false on a '%' without two hex digits.
-std::string percent_decode(std::string_view text, bool& ok);
 
 // If-None-Match against a strong ETag with the weak comparison (RFC 9110 13.1.2): W/"x"
 // matches "x", "*" matches anything.

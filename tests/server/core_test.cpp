@@ -106,14 +106,42 @@ TEST(Wire, WavenumberAndEncodingParsing) {
   EXPECT_FALSE(wire::encoding_from_proto(77).ok());
 }
 
-TEST(Wire, PercentDecodingAndETagComparison) {
-  bool ok = false;
-  EXPECT_EQ(percent_decode("box%3A0%2C1", ok), "box:0,1");
-  EXPECT_TRUE(ok);
-  percent_decode("%4", ok);
-  EXPECT_FALSE(ok);
-  percent_decode("%zz", ok);
-  EXPECT_FALSE(ok);
+TEST(HttpQuery, TargetsSplitByTheOriginFormGrammar) {
+  std::string problem;
+  auto t = parse_target("/v1/models/x?selection=box%3A0%2C1&from=1&plus=a+b", problem);
+  ASSERT_TRUE(t) << problem;
+  EXPECT_EQ(t->segments, (std::vector<std::string_view>{"v1", "models", "x"}));
+  EXPECT_EQ(*query_value(*t, "selection"), "box:0,1") << "query values are percent-decoded";
+  EXPECT_EQ(*query_value(*t, "plus"), "a+b") << "'+' is not a space outside forms";
+  EXPECT_EQ(query_value(*t, "to"), nullptr);
+  auto raw = parse_target("/v1/models/a%20b/", problem);
+  ASSERT_TRUE(raw) << problem;
+  EXPECT_EQ(raw->segments, (std::vector<std::string_view>{"v1", "models", "a%20b"}))
+      << "segments stay encoded; a trailing slash is tolerated";
+  auto sparse = parse_target("/v1?a&&b=&", problem);
+  ASSERT_TRUE(sparse) << problem;
+  EXPECT_EQ(sparse->query.size(), 2u);
+  const auto refusal = [](std::string_view target) {
+    std::string why;
+    EXPECT_FALSE(parse_target(target, why)) << target;
+    return why;
+  };
+  EXPECT_EQ(refusal("v1/models"), "request target must be an absolute path");
+  EXPECT_EQ(refusal("/v1//models"), "empty path segment");
+  EXPECT_EQ(refusal("/v1?a=1&a=2"), "query parameter given twice");
+  std::string many = "/v1?";
+  for (std::size_t i = 0; i <= kMaxQueryParameters; ++i) {
+    many += 'p';  // appended piecewise: GCC 12 -Wrestrict misfires on "p" + std::to_string(i)
+    many += std::to_string(i);
+    many += "=1&";
+  }
+  EXPECT_EQ(refusal(many), "too many query parameters");
+  EXPECT_EQ(refusal("/v1/models?format=a|b"), "request target: byte 0x7c at offset 19 must be percent-encoded (RFC 3986)");
+  EXPECT_EQ(refusal("/v1/models?x=%4"), "malformed percent-encoding at offset 13 of the request target");
+  EXPECT_EQ(refusal("/v1/m%zz"), "malformed percent-encoding at offset 5 of the request target");
+}
+
+TEST(HttpQuery, ETagComparison) {
   EXPECT_TRUE(etag_matches("\"a\", \"b\"", "\"b\""));
   EXPECT_TRUE(etag_matches("W/\"b\"", "\"b\""));
   EXPECT_TRUE(etag_matches("*", "\"b\""));

@@ -248,16 +248,30 @@ TEST(HostileNetwork, HostileQueriesAndHeadersGetPreciseErrors) {
   // Bytes that are not UTF-8 in an echoed query parameter, and in an upload's display name:
   // found by fuzz_http (nlohmann::json::dump threw type_error 316, a 500 for that request and, for
   // the name, for every later GET /v1/models). Invalid bytes are now replaced by U+FFFD.
+  // Raw, such bytes are outside RFC 3986's grammar and refused with their offset; escaped, they
+  // reach the parameter check and are echoed.
   {
     RawTcp raw(server.port());
     ASSERT_TRUE(raw.send("GET /v1/models/unit-cube/filtered?cutof" + std::string(40, '\x9e') +
                          " HTTP/1.1\r\nHost: x\r\n\r\n"));
     const std::string reply = raw.read_all(5s);
     EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply.substr(0, 200);
+    EXPECT_NE(reply.find("\"message\":\"request target: byte 0x9e at offset 35 must be percent-encoded (RFC 3986)\""),
+              std::string::npos)
+        << reply;
+    server.after_row("query parameter name of raw 0x9e bytes");
+  }
+  {
+    RawTcp raw(server.port());
+    std::string escaped;
+    for (int i = 0; i < 40; ++i) escaped += "%9E";
+    ASSERT_TRUE(raw.send("GET /v1/models/unit-cube/filtered?cutof" + escaped + " HTTP/1.1\r\nHost: x\r\n\r\n"));
+    const std::string reply = raw.read_all(5s);
+    EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply.substr(0, 200);
     EXPECT_NE(reply.find("{\"code\":\"invalid_argument\",\"message\":\"unknown query parameter 'cutof\xef\xbf\xbd"),
               std::string::npos)
         << reply;
-    server.after_row("query parameter name of 0x9e bytes (fuzz_http finding)");
+    server.after_row("query parameter name of %9E bytes (fuzz_http finding)");
   }
   {
     std::ifstream in(test::data_dir() / "reference" / "tetrahedron.off", std::ios::binary);
