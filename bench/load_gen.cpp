@@ -58,99 +58,60 @@ struct Run {
   Clock::time_point start{};
 };
 
-class Connection : public std::enable_shared_from_this<Connection> {
+// One stream of the table: waits at the barrier after its handshake, then streams the range once.
+class Connection : public StreamConnection {
  public:
-  Connection(net::io_context& ioc, Run& run, const Options& options)
-      : resolver_(net::make_strand(ioc)), ws_(resolver_.get_executor()), run_(run), options_(options) {}
+  Connection(net::io_context& ioc, Run& run, const Options& options, std::function<void()> on_handshake)
+      : StreamConnection(ioc, options), run_(run), on_handshake_(std::move(on_handshake)) {}
 
-  void start(std::function<void()> on_handshake) {
-    on_handshake_ = std::move(on_handshake);
-    resolver_.async_resolve(options_.host, options_.port, [self = shared_from_this()](beast::error_code ec, tcp::resolver::results_type results) {
-      if (ec) return self->fail();
-      beast::get_lowest_layer(self->ws_).expires_after(std::chrono::seconds(30));
-      beast::get_lowest_layer(self->ws_).async_connect(results, [self](beast::error_code cec, tcp::endpoint) {
-        if (cec) return self->fail();
-        beast::get_lowest_layer(self->ws_).expires_never();
-        configure_client(self->ws_);
-        self->ws_.async_handshake(self->options_.host + ":" + self->options_.port, "/v1/stream",
-                                  [self](beast::error_code hec) {
-                                    if (hec) return self->fail();
-                                    self->run_.handshakes.fetch_add(1);
-                                    auto notify = std::move(self->on_handshake_);
-                                    self->on_handshake_ = nullptr;
-                                    notify();
-                                  });
-      });
-    });
-  }
-
-  // Sends the StreamRequest (on the connection's strand) and reads until the stream ends.
+  // Sends the StreamRequest and reads until the stream ends.
   void request() {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
-      self->out_ = band_request(self->options_, 1).SerializeAsString();
-      self->ws_.binary(true);
-      self->sent_ = Clock::now();
-      self->ws_.async_write(net::buffer(self->out_), [self](beast::error_code ec, std::size_t) {
-        if (ec) return self->fail();
-        self->read();
-      });
-    });
+    sent_ = Clock::now();
+    send(band_request(options_, 1));
   }
 
   double first_band_ms() const { return first_band_ms_; }
   bool done() const { return done_; }
 
-  void close() {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
-      beast::error_code ignored;
-      beast::get_lowest_layer(self->ws_).socket().close(ignored);
-    });
-  }
-
  private:
-  void read() {
-    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t bytes) {
-      if (ec) return self->fail();
-      const auto message = take_message(self->buffer_);
-      self->run_.bytes.fetch_add(bytes);
-      if (!message) return self->fail();
-      const chihat::v1::ServerMessage& m = *message;
-      if (m.has_band()) {
-        if (self->first_band_ms_ < 0) {
-          self->first_band_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - self->sent_).count();
-        }
-        self->run_.bands.fetch_add(1);
-      } else if (m.has_error()) {
-        return self->fail();
-      } else if (m.has_end_of_stream()) {
-        self->done_ = true;
-        self->run_.finished.fetch_add(1);
-        return;
-      }
-      self->read();
-    });
+  void on_open() override {
+    run_.handshakes.fetch_add(1);
+    release_barrier();
   }
 
-  void fail() {
+  bool on_message(const chihat::v1::ServerMessage& m, std::size_t bytes) override {
+    run_.bytes.fetch_add(bytes);
+    if (m.has_band()) {
+      if (first_band_ms_ < 0) first_band_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - sent_).count();
+      run_.bands.fetch_add(1);
+    } else if (m.has_error()) {
+      on_failure("Error");
+      return false;
+    } else if (m.has_end_of_stream()) {
+      done_ = true;
+      run_.finished.fetch_add(1);
+      return false;
+    }
+    return true;
+  }
+
+  void on_failure(const std::string&) override {
     if (failed_ || done_) return;
     failed_ = true;
     run_.errors.fetch_add(1);
     run_.finished.fetch_add(1);
-    if (on_handshake_) {
-      // A connection that failed before its handshake still counts toward the barrier.
-      auto notify = std::move(on_handshake_);
-      on_handshake_ = nullptr;
-      notify();
-    }
+    release_barrier();  // a connection that failed before its handshake still counts toward it
   }
 
-  tcp::resolver resolver_;
-  websocket::stream<beast::tcp_stream> ws_;
-  beast::flat_buffer buffer_;
+  void release_barrier() {
+    if (!on_handshake_) return;
+    auto notify = std::move(on_handshake_);
+    on_handshake_ = nullptr;
+    notify();
+  }
+
   Run& run_;
-  const Options& options_;
   std::function<void()> on_handshake_;
-  std::string out_;
   Clock::time_point sent_{};
   double first_band_ms_ = -1;
   bool done_ = false;
@@ -177,8 +138,12 @@ Row measure(const Options& options, int n) {
       for (auto& c : connections) c->request();
     }
   };
-  for (int i = 0; i < n; ++i) connections.push_back(std::make_shared<Connection>(ioc, run, options));
-  for (auto& c : connections) c->start(barrier);
+  // Resolved once: every connection goes to the same address.
+  beast::error_code resolve_error;
+  const auto resolved = tcp::resolver(ioc).resolve(options.host, options.port, resolve_error);
+  const tcp::endpoint server = resolve_error || resolved.empty() ? tcp::endpoint{} : resolved.begin()->endpoint();
+  for (int i = 0; i < n; ++i) connections.push_back(std::make_shared<Connection>(ioc, run, options, barrier));
+  for (auto& c : connections) c->open(server, std::nullopt, std::chrono::seconds(30));
   std::vector<std::thread> threads;
   auto work = net::make_work_guard(ioc);
   for (int i = 0; i < options.threads; ++i) threads.emplace_back([&] { ioc.run(); });

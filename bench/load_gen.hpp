@@ -7,6 +7,7 @@
 #include <sys/types.h>
 
 #include <chrono>
+#include <memory>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -45,15 +46,36 @@ struct Options {
   double rate_limit = 50, rate_burst = 200;
 };
 
-// The client side of a chihat.v1 WebSocket once its TCP connection is up: no Nagle delay,
-// Beast's suggested client timeouts, the chihat.v1 subprotocol, frames up to 64 MiB.
-void configure_client(websocket::stream<beast::tcp_stream>& ws);
-
 // A StreamRequest for the options' model, band range and encoding (rate 0: the server's default).
 chihat::v1::ClientMessage band_request(const Options& options, std::uint32_t stream_id, std::uint64_t rate = 0);
 
-// The ServerMessage in `buffer` (which is emptied); nullopt when the bytes are not one.
-std::optional<chihat::v1::ServerMessage> take_message(beast::flat_buffer& buffer);
+// One chihat.v1 WebSocket client, asynchronous on its own strand: the one connect-and-stream path
+// of both modes. open() connects to `server` (from `source` when set: the soak spreads its clients
+// over loopback addresses) and handshakes /v1/stream; send() writes a ClientMessage and reads the
+// server's messages, handing each to on_message until it returns false. The hooks run on the
+// strand. Owned by shared_ptr (the pending operations hold one).
+class StreamConnection : public std::enable_shared_from_this<StreamConnection> {
+ public:
+  virtual ~StreamConnection() = default;
+  void open(const tcp::endpoint& server, std::optional<net::ip::address> source, std::chrono::seconds timeout);
+  void send(const chihat::v1::ClientMessage& message);
+  void close();
+
+ protected:
+  StreamConnection(net::io_context& ioc, const Options& options);
+  virtual void on_open() = 0;
+  // `bytes`: the message's size on the wire; false stops reading.
+  virtual bool on_message(const chihat::v1::ServerMessage& message, std::size_t bytes) = 0;
+  // "bind …", "connect: …", "handshake: …", "write: …", "read: …", "unparsable message".
+  virtual void on_failure(const std::string& what) = 0;
+  const Options& options_;
+
+ private:
+  void read();
+  websocket::stream<beast::tcp_stream> ws_;
+  beast::flat_buffer buffer_;
+  std::string out_;
+};
 
 // The p-quantile of v by linear interpolation between ranks (0 for an empty v). O(n log n).
 double percentile(std::vector<double> v, double p);

@@ -76,87 +76,50 @@ net::ip::address client_address(int i, int third_octet) {
 }
 
 // One soak client: a WebSocket that streams the range, again and again, until told to stop.
-class SoakClient : public std::enable_shared_from_this<SoakClient> {
+class SoakClient : public StreamConnection {
  public:
-  SoakClient(net::io_context& ioc, Soak& soak, const Options& options, net::ip::address source)
-      : ws_(net::make_strand(ioc)), soak_(soak), options_(options), source_(source) {}
+  SoakClient(net::io_context& ioc, Soak& soak, const Options& options) : StreamConnection(ioc, options), soak_(soak) {}
 
-  void start(const tcp::endpoint& server) {
-    auto& socket = beast::get_lowest_layer(ws_).socket();
-    beast::error_code ec;
-    socket.open(tcp::v4(), ec);
-    if (!ec) socket.bind({source_, 0}, ec);
-    if (ec) return soak_.error("bind " + source_.to_string() + ": " + ec.message());
-    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(60));
-    beast::get_lowest_layer(ws_).async_connect(server, [self = shared_from_this()](beast::error_code cec) {
-      if (cec) return self->soak_.error("connect: " + cec.message());
-      beast::get_lowest_layer(self->ws_).expires_never();
-      configure_client(self->ws_);
-      self->ws_.async_handshake(self->options_.host + ":" + self->options_.port, "/v1/stream",
-                                [self](beast::error_code hec) {
-                                  if (hec) return self->soak_.error("handshake: " + hec.message());
-                                  self->soak_.connected.fetch_add(1);
-                                  self->request();
-                                });
-    });
-  }
-
-  void close() {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
-      beast::error_code ignored;
-      beast::get_lowest_layer(self->ws_).socket().close(ignored);
-    });
-  }
   // (seconds into the run when the StreamRequest left, its time to first band in ms)
   const std::vector<std::pair<float, float>>& ttfb_ms() const { return ttfb_ms_; }
 
  private:
+  void on_open() override {
+    soak_.connected.fetch_add(1);
+    request();
+  }
+
   void request() {
     if (soak_.stop.load()) return;
-    out_ = band_request(options_, ++stream_id_, options_.stream_rate).SerializeAsString();
-    ws_.binary(true);
     sent_ = Clock::now();
     first_ = true;
-    ws_.async_write(net::buffer(out_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) return self->failed("write: " + ec.message());
-      self->read();
-    });
+    send(band_request(options_, ++stream_id_, options_.stream_rate));
   }
 
-  void read() {
-    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) return self->failed("read: " + ec.message());
-      const auto message = take_message(self->buffer_);
-      if (!message) return self->failed("unparsable message");
-      const chihat::v1::ServerMessage& m = *message;
-      if (m.has_band()) {
-        if (self->first_) {
-          self->first_ = false;
-          self->ttfb_ms_.emplace_back(
-              static_cast<float>(std::chrono::duration<double>(self->sent_ - self->soak_.start).count()),
-              static_cast<float>(std::chrono::duration<double, std::milli>(Clock::now() - self->sent_).count()));
-        }
-        self->soak_.band();
-      } else if (m.has_error()) {
-        return self->failed("Error " + chihat::v1::ErrorCode_Name(m.error().code()) + ": " + m.error().message());
-      } else if (m.has_end_of_stream()) {
-        self->soak_.streams_done.fetch_add(1);
-        return self->request();
+  bool on_message(const chihat::v1::ServerMessage& m, std::size_t) override {
+    if (m.has_band()) {
+      if (first_) {
+        first_ = false;
+        ttfb_ms_.emplace_back(static_cast<float>(std::chrono::duration<double>(sent_ - soak_.start).count()),
+                              static_cast<float>(std::chrono::duration<double, std::milli>(Clock::now() - sent_).count()));
       }
-      self->read();
-    });
+      soak_.band();
+    } else if (m.has_error()) {
+      on_failure("Error " + chihat::v1::ErrorCode_Name(m.error().code()) + ": " + m.error().message());
+      return false;
+    } else if (m.has_end_of_stream()) {
+      soak_.streams_done.fetch_add(1);
+      request();
+      return false;
+    }
+    return true;
   }
 
-  void failed(const std::string& what) {
+  void on_failure(const std::string& what) override {
     if (!soak_.stop.load()) soak_.error(what);
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
-  beast::flat_buffer buffer_;
   Soak& soak_;
-  const Options& options_;
-  net::ip::address source_;
-  std::string out_;
   std::uint32_t stream_id_ = 0;
   Clock::time_point sent_{};
   bool first_ = true;
@@ -290,8 +253,8 @@ int run_soak(const Options& options, pid_t server) {
   std::vector<std::shared_ptr<SoakClient>> clients;
   for (int i = 0; i < options.clients; ++i) {
     // Several clients per source address (a browser tab each, behind one NAT, say).
-    clients.push_back(std::make_shared<SoakClient>(ioc, soak, options, client_address(i / 4, 1)));
-    clients.back()->start(endpoint);
+    clients.push_back(std::make_shared<SoakClient>(ioc, soak, options));
+    clients.back()->open(endpoint, client_address(i / 4, 1), std::chrono::seconds(60));
   }
 
   double peak_rss = 0, last_rss = 0, max_load = 0;
