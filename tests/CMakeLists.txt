@@ -21,6 +21,7 @@ add_executable(chihat_tests
   common/mesh/selection_test.cpp
   common/store/coefficient_cache_test.cpp
   common/store/mesh_edit_test.cpp
+  common/store/selection_surface_test.cpp
   common/recon/reconstruction_test.cpp
   common/mesh/mesh_distance_test.cpp
   common/bands/band_file_test.cpp

@@ -15,6 +15,7 @@ chihat_core_library(mesh
   src/mesh_edit.cpp
   src/selection.cpp
   src/selection_text.cpp
+  src/selection_closure.cpp
   src/content_hash.cpp
   PUBLIC chihat::base TBB::tbb
 )

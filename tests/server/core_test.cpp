@@ -368,7 +368,9 @@ TEST_F(CoreTest, SelectionsAreKeyedByTheirResolvedTriangles) {
     const auto expected = test::library_band(cube.mesh, frame, b, *picked);
     auto got = decode_band(bands[static_cast<std::size_t>(b)].payload(), BandEncoding::kFloat64, b);
     ASSERT_TRUE(got.ok());
-    for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_EQ((*got)[i], expected[i]);
+    // The selection closed by cone triangles through the frame engine: the fan to rounding.
+    const double l = frame.period();
+    for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_LE(std::abs((*got)[i] - expected[i]), 1e-13 / (l * l * l));
   }
   // The same triangles by index: same hash.
   const std::string by_index = "/v1/models/unit-cube/bands?from=0&to=0&format=protobuf&selection=indices:" +

@@ -243,7 +243,12 @@ TEST(LiveServer, SelectionStreamsTheFanOfItsTriangles) {
     EXPECT_EQ(band.selection_hash(), selection_hash(Selection::indices(*picked)));
     const auto expected = test::library_band(knight.mesh, frame, b, *picked);
     const auto got = decoded(band);
-    for (std::size_t j = 0; j < got.size(); ++j) EXPECT_EQ(got[j], expected[j]);
+    // The selection closed by cone triangles through the frame engine: the fan to rounding.
+    const double l = frame.period();
+    ASSERT_EQ(got.size(), expected.size());
+    for (std::size_t j = 0; j < got.size(); ++j) {
+      EXPECT_LE(std::abs(got[j] - expected[j]), 1e-13 * knight.report.volume / (l * l * l)) << b << " " << j;
+    }
   }
 }
 

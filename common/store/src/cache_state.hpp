@@ -37,7 +37,9 @@ struct TransformSlot {
   int max_band = 0;  // the highest band of the call, sizes the frame engine's phase tables
   bool single = false;  // band(): bands other than the one asked for are stored as a prefetch
   bool walk = false;    // band(b) right after band(b − 1) of the same model: a client walking up
-  std::optional<ExactTransform> transform;
+  bool validated = false;  // the source's triangle and vertex indices were checked
+  // A selection closed by cone triangles (close_selection), what its frame engine is built on.
+  std::optional<TriangleMesh> selection_surface;
   std::optional<ExactFrameEngine> frame_engine;
   bool spectrum_decided = false;  // the cost model ran for this call
   std::optional<CoefficientGrid> grid;  // a full-spectrum fill, bands <= grid->K come from it

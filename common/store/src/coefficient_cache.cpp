@@ -92,24 +92,19 @@ void CoefficientCache::State::memory_put_locked(const std::string& id, BandPtr v
 
 Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, const ModelKey& key, int band,
                                                  TransformSlot& slot) {
-  if (!slot.transform && !slot.frame_engine && !slot.spectrum_decided) {
+  if (!slot.validated) {
     if (!source.mesh) return make_error(ErrorCode::kInvalidArgument, "coefficient cache: model source has no mesh");
     const TriangleMesh& mesh = *source.mesh;
-    std::vector<std::uint32_t> all;
-    std::span<const std::uint32_t> picked;
+    // Checked here so that bad input is a Result, not an out-of-range access.
     if (source.triangles) {
-      picked = *source.triangles;
-    } else {
-      all.resize(mesh.triangles.size());
-      for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::uint32_t>(i);
-      picked = all;
-    }
-    // ExactTransform indexes with at(): validate here so bad input is a Result, not an exception.
-    for (std::uint32_t t : picked) {
-      if (t >= mesh.triangles.size()) {
-        return make_error(ErrorCode::kInvalidArgument,
-                          "coefficient cache: selected triangle " + std::to_string(t) + " out of range");
+      for (std::uint32_t t : *source.triangles) {
+        if (t >= mesh.triangles.size()) {
+          return make_error(ErrorCode::kInvalidArgument,
+                            "coefficient cache: selected triangle " + std::to_string(t) + " out of range");
+        }
       }
+    }
+    for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
       for (std::uint32_t v : mesh.triangles[t]) {
         if (v >= mesh.vertices.size()) {
           return make_error(ErrorCode::kInvalidMesh, "coefficient cache: triangle " + std::to_string(t) +
@@ -117,17 +112,20 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
         }
       }
     }
+    slot.validated = true;
     if (source.triangles) {
-      // Apex at the frame centre: the coefficients then need no phase, and the fans of a
-      // partition of the triangles sum to the whole.
-      slot.transform.emplace(mesh, picked, source.frame.centre());
+      // The selection closed by cone triangles from the frame centre: the same fan, and a closed
+      // surface, so the vectorised frame engine computes it (2–3 ns per triangle·coefficient
+      // instead of the scalar fan's ~300; docs/exact-engine.md).
+      slot.selection_surface.emplace(close_selection(mesh, *source.triangles, source.frame.centre()));
     }
   }
   if (!source.triangles && !slot.spectrum_decided) consider_spectrum(source, key, band, slot);
   const bool from_grid = slot.grid && band <= slot.grid->K;
-  if (!from_grid && !source.triangles && (!slot.frame_engine || slot.frame_engine->max_band() < band)) {
+  if (!from_grid && (!slot.frame_engine || slot.frame_engine->max_band() < band)) {
     // Built only when needed: its phase tables cost O(V·max_band), wasted when a spectrum serves.
-    slot.frame_engine.emplace(*source.mesh, source.frame, std::max(slot.max_band, band));
+    slot.frame_engine.emplace(source.triangles ? *slot.selection_surface : *source.mesh, source.frame,
+                              std::max(slot.max_band, band));
   }
   if (options.on_compute) options.on_compute(key, band);
   const std::vector<Wavenumber> ks = band_wavenumbers(band);
@@ -137,8 +135,7 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
     values->values.reserve(ks.size());
     for (const Wavenumber& k : ks) values->values.push_back(slot.grid->at(k));
   } else {
-    values->values = slot.frame_engine ? slot.frame_engine->coefficients(ks, options.eval)
-                                       : fourier_coefficients(*slot.transform, source.frame, ks, options.eval);
+    values->values = slot.frame_engine->coefficients(ks, options.eval);
   }
   {
     std::lock_guard lock(mutex);

@@ -61,7 +61,7 @@ TEST(CoefficientCache, ValuesAreTheFourierCoefficientsOfTheSelection) {
     std::vector<std::uint32_t> all(mesh->triangles.size());
     std::iota(all.begin(), all.end(), 0u);
     // A whole model goes through the vectorised frame engine (bit for bit), which agrees with
-    // the fan to rounding; a selection through the fan of its triangles.
+    // the fan to rounding; so does a selection, closed by cone triangles (close_selection).
     const auto expected = ExactFrameEngine(*mesh, whole.frame, b).coefficients(ks);
     const auto fan = fourier_coefficients(ExactTransform(*mesh, all, whole.frame.centre()), whole.frame, ks);
     auto got = cache.band(whole, b);
@@ -75,7 +75,10 @@ TEST(CoefficientCache, ValuesAreTheFourierCoefficientsOfTheSelection) {
         fourier_coefficients(ExactTransform(*mesh, *part.triangles, part.frame.centre()), part.frame, ks);
     auto got_part = cache.band(part, b);
     ASSERT_TRUE(got_part);
-    EXPECT_EQ((*got_part)->values, expected_part);
+    ASSERT_EQ((*got_part)->values.size(), expected_part.size());
+    for (std::size_t i = 0; i < ks.size(); ++i) {
+      EXPECT_LT(std::abs((*got_part)->values[i] - expected_part[i]), 1e-13 * scale);
+    }
   }
   EXPECT_NE(model_key(whole), model_key(part));
 }

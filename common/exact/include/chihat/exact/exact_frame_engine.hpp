@@ -13,8 +13,9 @@
 // SSE2 are compiled and the CPU's widest is picked at run time (kernel_isa()). The surface form
 // loses digits as |w| -> 0, so |k|² < kFanBelowSquaredK uses the fan (ExactTransform).
 //
-// Only for closed meshes (the divergence theorem needs a closed surface): selections and edits,
-// which are open triangle sets, use ExactTransform.
+// Only for closed meshes (the divergence theorem needs a closed surface, which may be
+// self-intersecting or non-manifold): a selection is closed first by cone triangles from the
+// frame centre (close_selection, selection.hpp); edits use ExactTransform.
 //
 // Accuracy: within a few 1e-15·V of the fan on the reference meshes (tests: <= 1e-13·V/L³ per
 // coefficient). Memory: ~110 bytes per triangle plus the fan's copy of the mesh. Speed: 2-4 ns

@@ -18,6 +18,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -106,6 +107,15 @@ Result<bool> validate(const Selection& selection, const SelectionOptions& option
 // (kInvalidMesh). O(T) for regions, O(n log n) for explicit items.
 Result<std::vector<std::uint32_t>> select_triangles(const TriangleMesh& mesh, const Selection& selection,
                                                     const SelectionOptions& options = {});
+
+// The selected triangles (indices assumed valid: select_triangles' output) closed into a surface
+// without boundary: each boundary edge a→b of the selection (net count of its directed edges,
+// so shared edges cancel) gets a cone triangle (apex, b, a), |net| times. The result holds only the
+// vertices used (renumbered, order kept) plus `apex` as the last vertex. Its fan from `apex`
+// equals the selection's fan (the cones' tetrahedra are flat), and it is closed, so the
+// surface-form engines (ExactFrameEngine) compute a selection's coefficients; it may be
+// self-intersecting and is non-manifold at the apex, which they do not mind. O(S log S).
+TriangleMesh close_selection(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles, Vec3 apex);
 
 // Canonical text, equal for selections that describe the same thing in the same way:
 //   "all"

@@ -27,9 +27,10 @@
 // the disk budget only over the files it knows of.
 //
 // Complexity: a memory hit is O(key length); a disk hit reads and checksums O(band size) bytes;
-// a miss costs O(T_sel · band_size(b)): for a whole model in the vectorised ExactFrameEngine
-// (plus its O(V·b) phase tables once per call), for a selection in the fan (ExactTransform,
-// fourier_coefficients). band_size(b) ≈ 2π b².
+// a miss costs O(T_sel · band_size(b)) in the vectorised ExactFrameEngine (plus its O(V·b) phase
+// tables once per call): a whole model as it is, a selection closed by cone triangles from the
+// frame centre over its boundary edges (close_selection, selection.hpp: the same fan, within a
+// few 1e-15·V/L³ of ExactTransform's). band_size(b) ≈ 2π b².
 //
 // Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
 // (SpectrumEngine::estimated_seconds × kFillMargin against estimated_frame_seconds,
