@@ -2,6 +2,9 @@
 // meshes at model-frame wavenumbers of bands 16, 32, 64, one thread and all threads:
 //   fan     ExactTransform (signed-tetrahedron fan, scalar; the reference, works for subsets)
 //   frame   ExactFrameEngine (surface form, explicit SIMD kernels; closed meshes)
+// for the whole mesh and for the half of it whose centroids lie left of the box's middle (a box
+// selection: the fan of those triangles; the frame engine on them closed by cone triangles from
+// the frame centre, close_selection; ns per *selected* triangle, cones included in the cost),
 // plus the largest difference between the two (relative to V/L³). One-thread columns are the
 // calling thread's CPU time (CLOCK_THREAD_CPUTIME_ID: per core, and without the time other
 // tenants of the VM take, which made wall times vary by 10-30 % from run to run), all-thread
@@ -26,6 +29,7 @@
 #include "chihat/exact/exact_frame_engine.hpp"
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/selection.hpp"
 #include "chihat/exact/model_frame.hpp"
 
 namespace {
@@ -65,6 +69,38 @@ double cpu_seconds_of(F&& f) {
   return thread_cpu_seconds() - t0;
 }
 
+// One row per band for the fan of `fan` and the frame engine on `surface` (the same solid or
+// selection): ns per pair of the fan's triangles.
+void row(const std::string& label, const chihat::ExactTransform& fan, const chihat::TriangleMesh& surface,
+         const chihat::ModelFrame& frame, double volume, double seconds, std::mt19937_64& rng) {
+  const double tris = static_cast<double>(fan.triangle_count());
+  const double l3 = frame.period() * frame.period() * frame.period();
+  for (int band : {16, 32, 64}) {
+    double build_seconds = 0;
+    std::optional<chihat::ExactFrameEngine> engine;
+    build_seconds = seconds_of([&] { engine.emplace(surface, frame, band); });
+    // The fan gets enough frequencies for ~`seconds` at ~150 ns/pair; the frame engine 20x more.
+    const std::size_t fan_count = std::max<std::size_t>(8, static_cast<std::size_t>(seconds * 7e6 / tris));
+    const auto ks = shell(band, fan_count * 20, rng);
+    const std::vector<chihat::Wavenumber> fan_ks(ks.begin(), ks.begin() + static_cast<long>(fan_count));
+    double ns[4];
+    std::vector<std::complex<double>> a, b;
+    ns[0] = cpu_seconds_of([&] { a = chihat::fourier_coefficients(fan, frame, fan_ks, {.threads = 1}); });
+    ns[1] = seconds_of([&] { a = chihat::fourier_coefficients(fan, frame, fan_ks, {.threads = 0}); });
+    ns[2] = ns[3] = 1e30;
+    for (int rep = 0; rep < 5; ++rep) {
+      ns[2] = std::min(ns[2], cpu_seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); }));
+      ns[3] = std::min(ns[3], seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); }));
+    }
+    for (int i = 0; i < 2; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(fan_ks.size()));
+    for (int i = 2; i < 4; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(ks.size()));
+    double diff = 0;
+    for (std::size_t i = 0; i < fan_ks.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]) * l3);
+    std::printf("%-24s %7.0f %4d %6zu | %9.2f %9.2f | %9.2f %9.2f | %8.1f %8.2f | %9.1e\n", label.c_str(), tris,
+                band, ks.size(), ns[0], ns[1], ns[2], ns[3], ns[0] / ns[2], build_seconds, diff / volume);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -80,7 +116,7 @@ int main(int argc, char** argv) {
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
   std::printf("exact evaluators, ns per triangle-frequency pair; %u hardware threads; frame kernels: %s\n", hw,
               chihat::ExactFrameEngine::kernel_isa());
-  std::printf("%-18s %7s %4s %6s | %9s %9s | %9s %9s | %8s %8s | %9s\n", "mesh", "tris", "band", "freqs",
+  std::printf("%-24s %7s %4s %6s | %9s %9s | %9s %9s | %8s %8s | %9s\n", "mesh", "tris", "band", "freqs",
               "fan 1t", "fan all", "frame 1t", "frame all", "fan/frm", "build s", "max diff");
   std::mt19937_64 rng(1);
   for (const std::string& name : names) {
@@ -92,33 +128,22 @@ int main(int argc, char** argv) {
       return 1;
     }
     auto frame = chihat::ModelFrame::around(solid->report.bbox);
-    const chihat::ExactTransform fan(solid->mesh);
-    const double tris = static_cast<double>(fan.triangle_count());
-    const double l3 = frame->period() * frame->period() * frame->period();
-    for (int band : {16, 32, 64}) {
-      double build_seconds = 0;
-      std::optional<chihat::ExactFrameEngine> engine;
-      build_seconds = seconds_of([&] { engine.emplace(solid->mesh, *frame, band); });
-      // The fan gets enough frequencies for ~`seconds` at ~150 ns/pair; the frame engine 20x more.
-      const std::size_t fan_count = std::max<std::size_t>(8, static_cast<std::size_t>(seconds * 7e6 / tris));
-      const auto ks = shell(band, fan_count * 20, rng);
-      const std::vector<chihat::Wavenumber> fan_ks(ks.begin(), ks.begin() + static_cast<long>(fan_count));
-      double ns[4];
-      std::vector<std::complex<double>> a, b;
-      ns[0] = cpu_seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 1}); });
-      ns[1] = seconds_of([&] { a = chihat::fourier_coefficients(fan, *frame, fan_ks, {.threads = 0}); });
-      ns[2] = ns[3] = 1e30;
-      for (int rep = 0; rep < 5; ++rep) {
-        ns[2] = std::min(ns[2], cpu_seconds_of([&] { b = engine->coefficients(ks, {.threads = 1}); }));
-        ns[3] = std::min(ns[3], seconds_of([&] { b = engine->coefficients(ks, {.threads = 0}); }));
-      }
-      for (int i = 0; i < 2; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(fan_ks.size()));
-      for (int i = 2; i < 4; ++i) ns[i] *= 1e9 / (tris * static_cast<double>(ks.size()));
-      double diff = 0;
-      for (std::size_t i = 0; i < fan_ks.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]) * l3);
-      std::printf("%-18s %7.0f %4d %6zu | %9.2f %9.2f | %9.2f %9.2f | %8.1f %8.2f | %9.1e\n", name.c_str(), tris,
-                  band, ks.size(), ns[0], ns[1], ns[2], ns[3], ns[0] / ns[2], build_seconds,
-                  diff / solid->report.volume);
+    const chihat::BoundingBox& box = solid->report.bbox;
+    auto half = chihat::select_triangles(
+        solid->mesh, chihat::Selection::box(box.min, {0.5 * (box.min.x + box.max.x), box.max.y, box.max.z}));
+    if (!half) {
+      std::fprintf(stderr, "exact_bench: %s\n", half.error().message.c_str());
+      return 1;
+    }
+    std::vector<std::uint32_t> all(solid->mesh.triangles.size());
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::uint32_t>(i);
+    for (const bool whole : {true, false}) {
+      const std::vector<std::uint32_t>& picked = whole ? all : *half;
+      const chihat::ExactTransform fan(solid->mesh, picked, frame->centre());
+      const chihat::TriangleMesh surface =
+          whole ? solid->mesh : chihat::close_selection(solid->mesh, picked, frame->centre());
+      const std::string label = whole ? name : "  half, +" + std::to_string(surface.triangles.size() - picked.size()) + " cones";
+      row(label, fan, surface, *frame, solid->report.volume, seconds, rng);
     }
   }
   std::printf("1t: thread CPU time, all: wall time; max diff = max |c_frame - c_fan|·L³/V over the fan's frequencies; "

@@ -89,8 +89,7 @@ Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int
   context.model = &model;
   context.triangles = source.triangles ? source.triangles->size() : model.stats.triangles;
   context.estimate_seconds = static_cast<double>(context.triangles) * static_cast<double>(band_size(b)) *
-                             (source.triangles ? kSecondsPerTriangleCoefficientFan : kSecondsPerTriangleCoefficient) /
-                             pool_.workers();
+                             kSecondsPerTriangleCoefficient / pool_.workers();
   context.long_work = context.estimate_seconds * 1000 >= static_cast<double>(kLongComputation.count());
   const auto start = std::chrono::steady_clock::now();
   BandOrigin origin = BandOrigin::kMemory;

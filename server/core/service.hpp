@@ -35,10 +35,10 @@ using LogSink = std::function<void(LogLevel, std::string_view)>;
 inline constexpr std::chrono::milliseconds kLongComputation{1000};
 // Per-core cost of one triangle·coefficient, for that estimate only (it picks the log level). Whole
 // models go through ExactFrameEngine: 1.96–2.78 ns per pair on one core, 10k–270k triangles at
-// bands 16–64 (docs/exact-engine.md §6), taken as 3 ns. Selections take the fan of ExactTransform:
-// 61–376 ns per pair on one core in the same table ("fan 1t"); 150 ns sits inside that range.
+// bands 16–64 (docs/exact-engine.md §6), taken as 3 ns. Selections too, closed by cone triangles
+// (close_selection): 2.1–2.9 ns per selected triangle·coefficient for half of knight-1k, bob-11k
+// and armadillo-86k (bench/exact_bench, "half" rows).
 inline constexpr double kSecondsPerTriangleCoefficient = 3e-9;
-inline constexpr double kSecondsPerTriangleCoefficientFan = 150e-9;
 
 struct ServiceOptions {
   ServerLimits limits;
