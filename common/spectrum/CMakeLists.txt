@@ -5,6 +5,7 @@ chihat_core_library(spectrum
   SOURCES
   src/triangle_quadrature.cpp
   src/nufft.cpp
+  src/nufft_plan.cpp
   src/spectrum_engine.cpp
   src/spectrum_plan.cpp
   src/spectrum_run.cpp

@@ -14,6 +14,7 @@
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/spectrum/nufft.hpp"
+#include "chihat/spectrum/nufft_plan.hpp"
 #include "chihat/spectrum/triangle_quadrature.hpp"
 #include "support/test_support.hpp"
 
@@ -230,6 +231,101 @@ TEST(NufftAccuracy, ErrorModelHoldsAgainstDirectSums) {
     }
   }
   EXPECT_FALSE(nufft::type1_real3(x, s, -1));
+}
+
+// ---- The plan's life cycle (nufft_plan.hpp).
+
+std::vector<Vec3> random_points(std::mt19937_64& rng, int M) {
+  std::uniform_real_distribution<double> u(-kPi, kPi);
+  std::vector<Vec3> x(static_cast<std::size_t>(M));
+  for (Vec3& p : x) p = {u(rng), 2 * u(rng), u(rng)};
+  return x;
+}
+
+std::vector<std::array<double, 3>> random_strengths(std::mt19937_64& rng, int M) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<std::array<double, 3>> s(static_cast<std::size_t>(M));
+  for (auto& v : s) v = {u(rng), u(rng), u(rng)};
+  return s;
+}
+
+// Spreads explicit points through the interface the engine uses, into target.grids[0].
+struct ListSource final : nufft::PointSource {
+  std::vector<double> u;  // cells
+  std::vector<std::array<double, 3>> s;
+  void spread(const nufft::SpreadTarget& target) const override {
+    nufft::PointWeights pw;
+    for (std::size_t j = 0; j < s.size(); ++j) {
+      nufft::point_weights(*target.kernel, target.n, &u[3 * j], pw);
+      nufft::spread_point(target, target.grids[0], pw, s[j].data());
+    }
+  }
+};
+
+TEST(NufftPlan, MisuseIsAnError) {
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = -1}));
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = 4, .width = 17}));
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = 4, .tolerance = 0}));
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = 4, .sigma = 1.0}));
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = 20, .width = 8, .grid_size = 40}));  // n <= 2K
+  EXPECT_FALSE(nufft::Type1Plan::make({.K = 4, .grids = {.count = 0}}));
+  auto plan = nufft::Type1Plan::make({.K = 4, .tolerance = 1e-9});
+  ASSERT_TRUE(plan) << plan.error().message;
+  std::mt19937_64 rng(3);
+  const auto x = random_points(rng, 20);
+  const auto s = random_strengths(rng, 20);
+  auto before = plan->execute(s);  // execute before set_points, either kind
+  ASSERT_FALSE(before);
+  EXPECT_EQ(before.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_FALSE(plan->execute());
+  ASSERT_TRUE(plan->set_points(x));
+  EXPECT_FALSE(plan->execute(std::span(s).first(19)));  // one strength short
+  EXPECT_FALSE(plan->execute());                        // explicit points need strengths
+  EXPECT_TRUE(plan->execute(s));
+  const ListSource source{};
+  ASSERT_TRUE(plan->set_points(source));
+  EXPECT_FALSE(plan->execute(s));  // a source brings its own strengths
+  EXPECT_TRUE(plan->execute());
+}
+
+TEST(NufftPlan, ReExecutingMatchesAFreshPlanBitForBit) {
+  std::mt19937_64 rng(9);
+  const int K = 6, M = 300;
+  const auto x1 = random_points(rng, M), x2 = random_points(rng, M + 7);
+  const auto s1 = random_strengths(rng, M), s2 = random_strengths(rng, M), s3 = random_strengths(rng, M + 7);
+  const nufft::Type1Spec spec{.K = K, .tolerance = 1e-11};
+  auto plan = nufft::Type1Plan::make(spec);
+  ASSERT_TRUE(plan);
+  ASSERT_TRUE(plan->set_points(x1));
+  ASSERT_TRUE(plan->execute(s1));
+  auto again = plan->execute(s2);  // new strengths, same points
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->dense(), *nufft::type1_real3(x1, s2, K, {.tolerance = 1e-11}));
+  ASSERT_TRUE(plan->set_points(x2));  // new points
+  auto moved = plan->execute(s3);
+  ASSERT_TRUE(moved);
+  const auto fresh = *nufft::type1_real3(x2, s3, K, {.tolerance = 1e-11});
+  EXPECT_EQ(moved->dense(), fresh);
+  EXPECT_EQ((*moved)(1, -2, 3, -K), fresh[(static_cast<std::size_t>(K - 2) * 13 + 3 + K) * 13][1]);
+  // The same points as a PointSource, and spread over three private grids (summed: rounding).
+  ListSource source;
+  const double cells_per_radian = plan->n() / (2 * kPi);  // as set_points scales
+  for (const Vec3& p : x2)
+    for (double c : {p.x, p.y, p.z}) source.u.push_back(c * cells_per_radian);
+  source.s = s3;
+  ASSERT_TRUE(plan->set_points(source));
+  EXPECT_EQ(plan->execute()->dense(), fresh);
+  nufft::Type1Spec three = spec;
+  three.grids.count = 3;
+  auto private_plan = nufft::Type1Plan::make(three);
+  ASSERT_TRUE(private_plan);
+  EXPECT_EQ(private_plan->grid_bytes(), 3 * nufft::FineGrid::bytes_for(private_plan->n()));
+  ASSERT_TRUE(private_plan->set_points(x2));
+  for (int run = 0; run < 2; ++run) {  // the private grids come back for the second execute
+    const auto split = private_plan->execute(s3)->dense();
+    for (std::size_t i = 0; i < fresh.size(); ++i)
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(std::abs(split[i][c] - fresh[i][c]), 0, 1e-12) << i;
+  }
 }
 
 TEST(NufftGrid, SizesAreSmoothAndEven) {

@@ -16,6 +16,9 @@
 // predicted_error(w, σ) = C·exp(−π·w·√(1 − 1/σ)) + 5e-15 (C = 4 for σ >= 1.9, else 8: measured),
 // β = 0.97·π·w·(1 − 1/(2σ)) (2.29·w at σ = 2).
 //
+// The pieces below (kernel, fine grid, FFT) are put together by Type1Plan (nufft_plan.hpp:
+// make → set_points → execute), which the engine and the reference driver type1_real3 use.
+//
 // Units: grid coordinates u = x·n/(2π) (cells); the engine spreads in cells directly.
 // Ownership: FineGrid owns its buffer (3·n²·(n + 16) doubles, 64-byte aligned).
 // Thread safety: EsKernel is immutable. A FineGrid is used by one computation at a time
@@ -120,7 +123,12 @@ class FineGrid {
   std::size_t row_stride() const { return row_; }
   std::size_t plane_stride() const { return row_ * static_cast<std::size_t>(n_); }
   std::size_t component_stride() const { return plane_stride() * static_cast<std::size_t>(n_); }
-  std::size_t bytes() const { return 3 * component_stride() * sizeof(double); }
+  std::size_t bytes() const { return bytes_for(n_); }
+  // The size of an n-grid, 3·n²·(n + kPad) doubles (a multiple of 64 bytes for even n).
+  static std::size_t bytes_for(int n) {
+    const std::size_t m = static_cast<std::size_t>(n);
+    return 3 * m * m * (m + kPad) * sizeof(double);
+  }
   double* data() { return data_.get(); }
   const double* data() const { return data_.get(); }
 
@@ -156,7 +164,8 @@ class FineGrid {
   std::unique_ptr<double[], Free> data_;
 };
 
-// Kernel weights and first cells of one point (grid coordinates u, any real) on an n-grid.
+// Kernel weights and first cells of one point (grid coordinates u, any real) on an n-grid; the
+// reference spreader of nufft_plan.hpp adds them into a grid.
 struct PointWeights {
   alignas(64) double w[3][kPad];
   int start[3];  // first cell per axis, in [0, n)
@@ -173,21 +182,5 @@ inline void point_weights(const EsKernel& kernel, int n, const double u[3], Poin
     out.start[d] = static_cast<int>(s);
   }
 }
-
-// Adds strengths s (3 components) times the weights into the grid: the reference scalar
-// spreader (the engine has a vectorised one with the same arithmetic).
-void spread_point(FineGrid& grid, const PointWeights& pw, const double s[3], int width);
-
-struct Type1Options {
-  double tolerance = 1e-12;  // relative to Σ_j |s_j| per component
-  double sigma = 2.0;
-  FftOptions fft{FftEffort::kEstimate, 1, {}};
-};
-
-// G_c(k), c = 0..2, for |k|∞ <= K, at index ((k_x + K)·N + (k_y + K))·N + (k_z + K), N = 2K + 1.
-// The reference driver (single-threaded spreading) used by the tests; errors: K < 0, sizes.
-Result<std::vector<std::array<std::complex<double>, 3>>> type1_real3(std::span<const Vec3> x,
-                                                                     std::span<const std::array<double, 3>> s,
-                                                                     int K, const Type1Options& options = {});
 
 }  // namespace chihat::nufft
