@@ -1,5 +1,6 @@
-// SpectrumRun's computing stages: the fine grids, spreading, the FFT, the low band and the
-// assembly of the coefficients, and run() that calls every stage in order. docs/spectrum-engine.md §2–4.
+// SpectrumRun's computing stages: the fine grids and the NUFFT plan, the pieces as its point
+// source (spreading), the low band and the assembly of the coefficients, and run() that calls
+// every stage in order. docs/spectrum-engine.md §2–4.
 #include "spectrum_run.hpp"
 
 #include <tbb/blocked_range.h>
@@ -19,85 +20,77 @@
 
 namespace chihat::spectrum_detail {
 
-Result<std::vector<nufft::FineGrid>> SpectrumRun::allocate_grids() {
-  const std::size_t grid_bytes = 3 * static_cast<std::size_t>(n_) * n_ * (static_cast<std::size_t>(n_) + nufft::kPad) *
-                                 sizeof(double);
-  private_grids_ =
+// Private grids (one per thread) when the extra grids fit kPrivateGridBudget or there are too
+// few bins for the colored schedule to keep the threads busy, and all of them max_memory_bytes.
+Result<nufft::GridOptions> SpectrumRun::choose_grids() {
+  const std::size_t grid_bytes = nufft::FineGrid::bytes_for(n_);
+  bool private_grids =
       threads_ > 1 && (nb_ < 4 || (static_cast<std::size_t>(threads_) - 1) * grid_bytes <= kPrivateGridBudget);
-  grid_count_ = private_grids_ ? threads_ : 1;
-  if (static_cast<std::size_t>(grid_count_) * grid_bytes > options_.max_memory_bytes) {
-    private_grids_ = false;
-    grid_count_ = 1;
+  int grid_count = private_grids ? threads_ : 1;
+  if (static_cast<std::size_t>(grid_count) * grid_bytes > options_.max_memory_bytes) {
+    private_grids = false;
+    grid_count = 1;
   }
   if (grid_bytes > options_.max_memory_bytes) {
     return make_error(ErrorCode::kLimit, "spectrum: the fine grid needs " + std::to_string(grid_bytes >> 20) +
                                              " MiB, over max_memory_bytes");
   }
-  stats_.private_grids = private_grids_;
-  stats_.grid_bytes = static_cast<std::size_t>(grid_count_) * grid_bytes;
-  std::vector<nufft::FineGrid> grids;
-  for (int g = 0; g < grid_count_; ++g) {
-    auto grid = nufft::FineGrid::create(n_, options_.keep_fine_grids);
-    if (!grid) return grid.error();
-    grids.push_back(std::move(grid.value()));
-  }
-  job_.component_stride = grids[0].component_stride();
-  job_.plane_stride = grids[0].plane_stride();
-  job_.row_stride = grids[0].row_stride();
-  return grids;
+  stats_.private_grids = private_grids;
+  stats_.grid_bytes = static_cast<std::size_t>(grid_count) * grid_bytes;
+  return nufft::GridOptions{.count = grid_count, .reuse = options_.keep_fine_grids};
 }
 
-// Every piece into the grid(s): with private grids, contiguous chunks of the bin-sorted pieces
-// with equal point counts, chunk i into grid i, then summed into the first; else the bins in 8
-// parity classes, the bins of one class in parallel into the one grid.
-void SpectrumRun::spread(std::vector<nufft::FineGrid>& grids) {
-  for (auto& g : grids) g.zero();
-  const SpreadFn spread_fn = spread_function();
-  if (private_grids_) {
-    std::vector<std::size_t> cut(static_cast<std::size_t>(grid_count_) + 1, pieces_);
-    cut[0] = 0;
-    {
-      std::size_t acc = 0, next = 1;
-      for (std::size_t i = 0; i < pieces_ && next < static_cast<std::size_t>(grid_count_); ++i) {
-        acc += piece_points_[i];
-        if (acc * static_cast<std::size_t>(grid_count_) >= M_ * next) cut[next++] = i + 1;
-      }
-    }
-    tbb::parallel_for(0, grid_count_, [&](int g) {
-      const std::size_t a = cut[static_cast<std::size_t>(g)], b = cut[static_cast<std::size_t>(g) + 1];
-      spread_fn(job_, std::span<const PieceRef>(refs_.data() + a, b - a), grids[static_cast<std::size_t>(g)].data());
-    });
-    // Sum the grids into the first, plane by plane in parallel.
-    const std::size_t total = 3 * grids[0].component_stride();
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, total, 1 << 16), [&](const tbb::blocked_range<std::size_t>& r) {
-      double* dst = grids[0].data();
-      for (std::size_t g = 1; g < grids.size(); ++g) {
-        const double* src = grids[g].data();
-        for (std::size_t i = r.begin(); i != r.end(); ++i) dst[i] += src[i];
-      }
-    });
-    grids.erase(grids.begin() + 1, grids.end());
+void PieceSource::spread(const nufft::SpreadTarget& target) const {
+  SpreadJob job = job_;
+  job.kernel = target.kernel;
+  job.width = target.width;
+  job.component_stride = target.component_stride;
+  job.plane_stride = target.plane_stride;
+  job.row_stride = target.row_stride;
+  if (target.grids.size() > 1) {
+    spread_chunks(job, target.grids);
   } else {
-    const std::size_t nb = static_cast<std::size_t>(nb_);
-    for (int color = 0; color < 8; ++color) {
-      std::vector<std::size_t> mine;
-      for (std::size_t b = 0; b < bins_; ++b) {
-        const std::size_t bx = b % nb, by = (b / nb) % nb, bz = b / (nb * nb);
-        const int c = static_cast<int>((bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2));
-        if (nb == 1 ? color == 0 : c == color) {
-          if (bin_start_[b + 1] > bin_start_[b]) mine.push_back(b);
-        }
-      }
-      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mine.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
-          const std::size_t b = mine[i];
-          spread_fn(job_, std::span<const PieceRef>(refs_.data() + bin_start_[b], bin_start_[b + 1] - bin_start_[b]),
-                    grids[0].data());
-        }
-      });
-    }
+    spread_colored(job, target.grids[0]);
   }
-  grids[0].fold_x_overrun();
+}
+
+// Chunk g of the bin-sorted pieces (equal point counts) into grid g, in parallel.
+void PieceSource::spread_chunks(const SpreadJob& job, std::span<double* const> grids) const {
+  const SpreadFn spread_fn = spread_function();
+  const std::size_t count = grids.size(), pieces = refs_.size();
+  std::vector<std::size_t> cut(count + 1, pieces);
+  cut[0] = 0;
+  std::size_t acc = 0, next = 1;
+  for (std::size_t i = 0; i < pieces && next < count; ++i) {
+    acc += piece_points_[i];
+    if (acc * count >= points_ * next) cut[next++] = i + 1;
+  }
+  tbb::parallel_for(std::size_t{0}, count, [&](std::size_t g) {
+    spread_fn(job, refs_.subspan(cut[g], cut[g + 1] - cut[g]), grids[g]);
+  });
+}
+
+// The bins in 8 parity classes: bins two apart never share a cell, so the bins of one class
+// run in parallel into the one grid without locks.
+void PieceSource::spread_colored(const SpreadJob& job, double* grid) const {
+  const SpreadFn spread_fn = spread_function();
+  const std::size_t nb = static_cast<std::size_t>(nb_), bins = nb * nb * nb;
+  for (int color = 0; color < 8; ++color) {
+    std::vector<std::size_t> mine;
+    for (std::size_t b = 0; b < bins; ++b) {
+      const std::size_t bx = b % nb, by = (b / nb) % nb, bz = b / (nb * nb);
+      const int c = static_cast<int>((bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2));
+      if (nb == 1 ? color == 0 : c == color) {
+        if (bin_start_[b + 1] > bin_start_[b]) mine.push_back(b);
+      }
+    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mine.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const std::size_t b = mine[i];
+        spread_fn(job, refs_.subspan(bin_start_[b], bin_start_[b + 1] - bin_start_[b]), grid);
+      }
+    });
+  }
 }
 
 // The canonical modes with |k| < k_req and their c_k by the chosen method.
@@ -163,13 +156,12 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
 
 // c_k for every |k|∞ <= K: the volume at k = 0, the low band below k_req, else the deconvolved
 // NUFFT modes, c_k = i (k·G) / (2π|k|² L²).
-void SpectrumRun::assemble(const nufft::EsKernel& kernel, const nufft::FineGrid& grid, const LowBand& low, double k_req,
+void SpectrumRun::assemble(const nufft::Type1Modes& modes, const LowBand& low, double k_req,
                            CoefficientGrid& out) const {
   const int K = K_;
   const double L = L_;
   const double inv_l3 = 1.0 / (L * L * L);
   const double c0 = volume_ * inv_l3;
-  const std::vector<double> p = kernel.fourier_factors(n_, K);
   const int lb = low.radius_box;
   const std::size_t lside = static_cast<std::size_t>(2 * lb + 1);
   std::vector<std::complex<double>> low_dense(lside * lside * lside, 0.0);
@@ -194,11 +186,11 @@ void SpectrumRun::assemble(const nufft::EsKernel& kernel, const nufft::FineGrid&
           value = low_dense[(static_cast<std::size_t>(kx + lb) * lside + static_cast<std::size_t>(ky + lb)) * lside +
                             static_cast<std::size_t>(kz + lb)];
         } else {
-          const double d = 1.0 / (p[static_cast<std::size_t>(std::abs(kx))] * p[static_cast<std::size_t>(std::abs(ky))] *
-                                  p[static_cast<std::size_t>(std::abs(kz))]);
-          const std::complex<double> dotkg = static_cast<double>(kx) * grid.mode(0, kx, ky, kz) +
-                                             static_cast<double>(ky) * grid.mode(1, kx, ky, kz) +
-                                             static_cast<double>(kz) * grid.mode(2, kx, ky, kz);
+          // The raw modes and 1/p(k) folded into one factor (as before the plan existed).
+          const double d = 1.0 / modes.deconvolution(kx, ky, kz);
+          const std::complex<double> dotkg = static_cast<double>(kx) * modes.raw(0, kx, ky, kz) +
+                                             static_cast<double>(ky) * modes.raw(1, kx, ky, kz) +
+                                             static_cast<double>(kz) * modes.raw(2, kx, ky, kz);
           value = std::complex<double>(0, 1) * dotkg * (d / (2 * kPi * static_cast<double>(k2) * L * L));
         }
         out.values[out.index({kx, ky, kz})] = value;
@@ -229,27 +221,29 @@ Result<bool> SpectrumRun::run(Clock::time_point t_start, CoefficientGrid& out) {
   stats_.sigma = sigma_;
   stats_.fine_grid = n_;
   stats_.low_band_radius = choice.low_radius;
-  const nufft::EsKernel kernel(choice.width, nufft::es_beta(choice.width, sigma_));
-  job_.kernel = &kernel;
-  job_.width = choice.width;
-
-  auto grids = allocate_grids();
+  auto grids = choose_grids();
   if (!grids) return grids.error();
-  const nufft::FftOptions fft{options_.fft_effort, threads_, options_.fftw_wisdom_file, K_};
   stats_.seconds_setup = since(t_start);
+  // The plan's make builds the kernel, allocates the grids and plans the FFT.
   auto t0 = Clock::now();
-  if (auto prepared = (*grids)[0].prepare(fft); !prepared) return prepared.error();
+  auto plan = nufft::Type1Plan::make({.K = K_,
+                                      .width = choice.width,
+                                      .sigma = options_.sigma,
+                                      .grid_size = n_,
+                                      .fft = {options_.fft_effort, threads_, options_.fftw_wisdom_file, K_},
+                                      .grids = *grids});
+  if (!plan) return plan.error();
   stats_.seconds_plan = since(t0);
 
-  t0 = Clock::now();
-  spread(*grids);
-  stats_.seconds_spread = since(t0);
+  const PieceSource pieces(job_, refs_, piece_points_, bin_start_, nb_, M_);
+  if (auto set = plan->set_points(pieces); !set) return set.error();
+  nufft::Type1Timings timings;
+  auto modes = plan->execute(&timings);
+  if (!modes) return modes.error();
+  stats_.seconds_spread = timings.spread;
+  stats_.seconds_fft = timings.fft;
   refs_ = {};
   piece_points_ = {};
-
-  t0 = Clock::now();
-  if (auto transformed = (*grids)[0].forward(fft); !transformed) return transformed.error();
-  stats_.seconds_fft = since(t0);
 
   t0 = Clock::now();
   auto low = low_band(choice);
@@ -257,7 +251,7 @@ Result<bool> SpectrumRun::run(Clock::time_point t_start, CoefficientGrid& out) {
   stats_.seconds_low = since(t0);
 
   t0 = Clock::now();
-  assemble(kernel, (*grids)[0], *low, choice.low_radius, out);
+  assemble(*modes, *low, choice.low_radius, out);
   stats_.seconds_assemble = since(t0);
   // Model bound on max |ΔF|/V: the quadrature and low-band shares are met by construction;
   // the NUFFT's is at the smallest |k| it serves.

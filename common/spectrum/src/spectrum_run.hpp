@@ -15,6 +15,7 @@
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/spectrum/nufft.hpp"
+#include "chihat/spectrum/nufft_plan.hpp"
 #include "chihat/spectrum/spectrum_engine.hpp"
 #include "chihat/spectrum/triangle_quadrature.hpp"
 #include "low_band.hpp"
@@ -42,13 +43,37 @@ struct WidthChoice {
   LowMethod low_method = LowMethod::kNone;
 };
 
+// The binned pieces of a run as the NUFFT plan's point source: their Duffy nodes are spread by
+// the vectorised spreader (spread_function(), spreader.cpp). With several grids (private, one per
+// thread), contiguous chunks of the bin-sorted pieces with equal point counts, chunk g into grid
+// g; with one, the bins in 8 parity classes, the bins of one class in parallel (colored bins,
+// disjoint cells). Borrows the job and the arrays; the job's kernel and strides come from the plan.
+class PieceSource final : public nufft::PointSource {
+ public:
+  PieceSource(const SpreadJob& job, std::span<const PieceRef> refs, std::span<const std::uint32_t> piece_points,
+              std::span<const std::size_t> bin_start, int nb, std::size_t points)
+      : job_(job), refs_(refs), piece_points_(piece_points), bin_start_(bin_start), nb_(nb), points_(points) {}
+  void spread(const nufft::SpreadTarget& target) const override;
+
+ private:
+  void spread_chunks(const SpreadJob& job, std::span<double* const> grids) const;
+  void spread_colored(const SpreadJob& job, double* grid) const;
+  const SpreadJob& job_;
+  std::span<const PieceRef> refs_;
+  std::span<const std::uint32_t> piece_points_;
+  std::span<const std::size_t> bin_start_;
+  int nb_;
+  std::size_t points_;
+};
+
 // The spectrum of |k|∞ <= K on a smaller grid, for the low band (SpectrumEngine::compute one
 // level down).
 using InnerSpectrum = std::function<Result<CoefficientGrid>(int K, SpectrumStats* stats)>;
 
 // One call of SpectrumEngine::compute as its stages (docs/spectrum-engine.md): measure the mesh,
 // plan the quadrature for a share of the tolerance, choose the kernel width and the low band
-// (and replan with the share left over), allocate the fine grids, spread, FFT, sum the low band,
+// (and replan with the share left over), make the NUFFT plan (fine grids, FFT) and execute it
+// on the pieces, sum the low band,
 // assemble the coefficients. The members are what one stage hands to the next. Stages that run
 // in parallel do so in the caller's oneTBB arena.
 class SpectrumRun {
@@ -78,11 +103,9 @@ class SpectrumRun {
   double band_points(int band) const;
   double low_cost(double radius, LowMethod* method) const;
   WidthChoice choose_width() const;
-  Result<std::vector<nufft::FineGrid>> allocate_grids();
-  void spread(std::vector<nufft::FineGrid>& grids);
+  Result<nufft::GridOptions> choose_grids();
   Result<LowBand> low_band(const WidthChoice& choice);
-  void assemble(const nufft::EsKernel& kernel, const nufft::FineGrid& grid, const LowBand& low, double k_req,
-                CoefficientGrid& out) const;
+  void assemble(const nufft::Type1Modes& modes, const LowBand& low, double k_req, CoefficientGrid& out) const;
 
   const TriangleMesh& mesh_;
   const ModelFrame& frame_;
@@ -114,8 +137,6 @@ class SpectrumRun {
   std::vector<PieceRef> refs_;
   std::vector<std::uint32_t> piece_points_;
   SpreadJob job_;
-  bool private_grids_ = false;
-  int grid_count_ = 1;
 };
 
 }  // namespace chihat::spectrum_detail
