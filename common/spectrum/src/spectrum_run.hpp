@@ -1,7 +1,8 @@
 #pragma once
 // Private to chihat::spectrum: one call of SpectrumEngine::compute as named stages
 // (spectrum_plan.cpp: measure, plan the quadrature, choose the width and the low band;
-// spectrum_run.cpp: grids, spreading, FFT, low band, assembly).
+// spectrum_run.cpp: the grid choice, the NUFFT plan with the pieces as its point source, low
+// band, assembly).
 // Ownership: borrows the mesh, frame, options and error model for its lifetime. Thread safety:
 // one run per thread; its parallel stages use the caller's oneTBB arena.
 
@@ -73,8 +74,7 @@ using InnerSpectrum = std::function<Result<CoefficientGrid>(int K, SpectrumStats
 // One call of SpectrumEngine::compute as its stages (docs/spectrum-engine.md): measure the mesh,
 // plan the quadrature for a share of the tolerance, choose the kernel width and the low band
 // (and replan with the share left over), make the NUFFT plan (fine grids, FFT) and execute it
-// on the pieces, sum the low band,
-// assemble the coefficients. The members are what one stage hands to the next. Stages that run
+// on the pieces, sum the low band, assemble the coefficients. The members are what one stage hands to the next. Stages that run
 // in parallel do so in the caller's oneTBB arena.
 class SpectrumRun {
  public:

@@ -241,11 +241,9 @@ std::vector<Vec3> random_points(std::mt19937_64& rng, int M) {
   for (Vec3& p : x) p = {u(rng), 2 * u(rng), u(rng)};
   return x;
 }
-
 std::vector<std::array<double, 3>> random_strengths(std::mt19937_64& rng, int M) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  std::vector<std::array<double, 3>> s(static_cast<std::size_t>(M));
-  for (auto& v : s) v = {u(rng), u(rng), u(rng)};
+  std::vector<std::array<double, 3>> s;
+  for (const Vec3& p : random_points(rng, M)) s.push_back({p.x / kPi, p.y / kPi, p.z / kPi});
   return s;
 }
 
@@ -293,8 +291,7 @@ TEST(NufftPlan, ReExecutingMatchesAFreshPlanBitForBit) {
   const int K = 6, M = 300;
   const auto x1 = random_points(rng, M), x2 = random_points(rng, M + 7);
   const auto s1 = random_strengths(rng, M), s2 = random_strengths(rng, M), s3 = random_strengths(rng, M + 7);
-  const nufft::Type1Spec spec{.K = K, .tolerance = 1e-11};
-  auto plan = nufft::Type1Plan::make(spec);
+  auto plan = nufft::Type1Plan::make({.K = K, .tolerance = 1e-11});
   ASSERT_TRUE(plan);
   ASSERT_TRUE(plan->set_points(x1));
   ASSERT_TRUE(plan->execute(s1));
@@ -315,9 +312,7 @@ TEST(NufftPlan, ReExecutingMatchesAFreshPlanBitForBit) {
   source.s = s3;
   ASSERT_TRUE(plan->set_points(source));
   EXPECT_EQ(plan->execute()->dense(), fresh);
-  nufft::Type1Spec three = spec;
-  three.grids.count = 3;
-  auto private_plan = nufft::Type1Plan::make(three);
+  auto private_plan = nufft::Type1Plan::make({.K = K, .tolerance = 1e-11, .grids = {.count = 3}});
   ASSERT_TRUE(private_plan);
   EXPECT_EQ(private_plan->grid_bytes(), 3 * nufft::FineGrid::bytes_for(private_plan->n()));
   ASSERT_TRUE(private_plan->set_points(x2));

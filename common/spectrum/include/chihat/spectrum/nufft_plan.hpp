@@ -14,10 +14,11 @@
 // Units: explicit positions in radians (2π-periodic); a PointSource works in grid cells.
 // Ownership: the plan owns its kernel, fine grids and deconvolution factors; a PointSource is
 // borrowed from set_points until the next set_points or the plan's end; Type1Modes borrows the
-// plan's grid and is valid until the next execute or set_points.
+// plan's grid and p(k) and is valid until the next execute or the plan's end.
 // Thread safety: one plan per thread (spreading, the FFT and the grids' zeroing run in parallel
 // in the caller's oneTBB arena; FFTW planning goes through the process-wide plan cache).
-// Complexity: make O(w·deg + K) plus FFTW planning (cached per shape); execute O(M·w³ + n³ log n).
+// Complexity: make, the kernel fit and p(k) (about a millisecond) plus FFTW planning (once per
+// shape and settings, process-wide); execute O(M·w³ + n³ log n).
 
 #include <array>
 #include <complex>

@@ -16,7 +16,7 @@
 //     counts per direction from the measured error model for the phase spans at the largest
 //     frequency; triangles reaching more than 3 fine-grid cells from their centroid are split
 //     uniformly into m² pieces.
-//  3. Type-1 NUFFT of the three strength sets (nufft.hpp): ES kernel, σ ≈ 2, width from the error
+//  3. Type-1 NUFFT of the three strength sets (nufft_plan.hpp): ES kernel, σ ≈ 2, width from the error
 //     budget, one FFTW r2c per component on the same fine grid, deconvolution by p(k).
 //  4. Low band. The NUFFT's error is absolute in G, and F divides it by 2π|w|: the modes with
 //     |k| < k_low (k_low from the error model, often < 2) come from the cheapest of direct sums
