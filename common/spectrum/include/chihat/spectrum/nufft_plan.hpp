@@ -17,8 +17,8 @@
 // plan's grid and p(k) and is valid until the next execute or the plan's end.
 // Thread safety: one plan per thread (spreading, the FFT and the grids' zeroing run in parallel
 // in the caller's oneTBB arena; FFTW planning goes through the process-wide plan cache).
-// Complexity: make, the kernel fit and p(k) (about a millisecond) plus FFTW planning (once per
-// shape and settings, process-wide); execute O(M·w³ + n³ log n).
+// Complexity: make, the kernel's polynomial fit (tens of ms: 50–100 at w = 14), p(k) and FFTW
+// planning (once per shape and settings, process-wide); execute O(M·w³ + n³ log n).
 
 #include <array>
 #include <complex>
