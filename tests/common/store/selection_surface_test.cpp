@@ -55,16 +55,8 @@ TEST(CloseSelection, IsClosedAndKeepsOnlyTheUsedVertices) {
 // The view of bob-11k that the wire snapshot streams: front-facing triangles only, so the
 // boundary runs along the silhouette.
 FrustumSelection bob_view() {
-  FrustumSelection f;
-  f.eye = {3, 0, 0};
-  f.direction = {-1, 0, 0};
-  f.up = {0, 0, 1};
-  f.fov_y_degrees = 30;
-  f.aspect = 1.5;
-  f.near = 0.5;
-  f.far = 10;
-  f.front_facing_only = true;
-  return f;
+  return FrustumSelection{.eye = {3, 0, 0}, .direction = {-1, 0, 0}, .up = {0, 0, 1}, .fov_y_degrees = 30,
+                          .aspect = 1.5, .near = 0.5, .far = 10, .front_facing_only = true};
 }
 
 // Bands 0..6 of selections of real meshes from the cache against the fan of the same triangles.
