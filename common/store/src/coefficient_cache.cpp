@@ -95,16 +95,14 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
   if (!slot.validated) {
     if (!source.mesh) return make_error(ErrorCode::kInvalidArgument, "coefficient cache: model source has no mesh");
     const TriangleMesh& mesh = *source.mesh;
-    // Checked here so that bad input is a Result, not an out-of-range access.
-    if (source.triangles) {
-      for (std::uint32_t t : *source.triangles) {
-        if (t >= mesh.triangles.size()) {
-          return make_error(ErrorCode::kInvalidArgument,
-                            "coefficient cache: selected triangle " + std::to_string(t) + " out of range");
-        }
+    // Checked here so that bad input is a Result, not an out-of-range access: the triangles used.
+    const std::size_t count = source.triangles ? source.triangles->size() : mesh.triangles.size();
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::size_t t = source.triangles ? (*source.triangles)[i] : i;
+      if (t >= mesh.triangles.size()) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "coefficient cache: selected triangle " + std::to_string(t) + " out of range");
       }
-    }
-    for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
       for (std::uint32_t v : mesh.triangles[t]) {
         if (v >= mesh.vertices.size()) {
           return make_error(ErrorCode::kInvalidMesh, "coefficient cache: triangle " + std::to_string(t) +
