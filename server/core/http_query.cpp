@@ -168,7 +168,7 @@ Result<Wavenumber> parse_wavenumber(std::string_view text) {
   if (parts.size() != 3) return make_error(ErrorCode::kInvalidArgument, "k: expected three integers l,m,n");
   Wavenumber k{};
   for (std::size_t i = 0; i < 3; ++i) {
-    if (!text::parse_integer(parts[i], k[i]) || std::abs(k[i]) > kMaxComponent) {
+    if (!text::parse_integer(parts[i], k[i]) || k[i] < -kMaxComponent || k[i] > kMaxComponent) {  // no std::abs(INT_MIN)
       return make_error(ErrorCode::kInvalidArgument, "k: '" + std::string(parts[i].substr(0, 32)) +
                                                          "' is not an integer within +-" +
                                                          std::to_string(kMaxComponent));

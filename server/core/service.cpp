@@ -1,5 +1,6 @@
 #include "core/service.hpp"
 
+#include <cctype>
 #include <cstdio>
 #include <thread>
 #include <utility>
@@ -123,8 +124,12 @@ Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int
 }
 
 bool Service::authorized(std::string_view authorization) const {
-  constexpr std::string_view kScheme = "Bearer ";
-  if (authorization.size() <= kScheme.size() || authorization.substr(0, kScheme.size()) != kScheme) return false;
+  // The scheme is case-insensitive (RFC 9110 §11.1): "bearer" and "BEARER" are "Bearer".
+  constexpr std::string_view kScheme = "bearer ";
+  if (authorization.size() <= kScheme.size()) return false;
+  for (std::size_t i = 0; i < kScheme.size(); ++i) {
+    if (std::tolower(static_cast<unsigned char>(authorization[i])) != kScheme[i]) return false;
+  }
   const std::string_view presented = authorization.substr(kScheme.size());
   bool match = false;
   for (const std::string& token : options_.write_tokens) {

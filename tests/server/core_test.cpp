@@ -100,7 +100,10 @@ TEST(Wire, WavenumberAndEncodingParsing) {
   auto k = parse_wavenumber("1,-2,3");
   ASSERT_TRUE(k.ok());
   EXPECT_EQ(*k, (Wavenumber{1, -2, 3}));
-  for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,2,99999999999", "1, 2,3"}) EXPECT_FALSE(parse_wavenumber(bad).ok()) << bad;
+  for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,2,99999999999", "1, 2,3", "-2147483648,0,0", "0,2147483647,0"}) {
+    EXPECT_FALSE(parse_wavenumber(bad).ok()) << bad;  // INT_MIN is refused without std::abs(INT_MIN)
+  }
+  EXPECT_TRUE(parse_wavenumber("-1000000,0,1000000").ok());
   EXPECT_EQ(*wire::encoding_from_proto(v1::ENCODING_UNSPECIFIED), BandEncoding::kFloat32);
   EXPECT_EQ(*wire::encoding_from_proto(v1::ENCODING_QUANTIZED16), BandEncoding::kQuantized16);
   EXPECT_FALSE(wire::encoding_from_proto(77).ok());
@@ -139,6 +142,16 @@ TEST(HttpQuery, TargetsSplitByTheOriginFormGrammar) {
   EXPECT_EQ(refusal("/v1/models?format=a|b"), "request target: byte 0x7c at offset 19 must be percent-encoded (RFC 3986)");
   EXPECT_EQ(refusal("/v1/models?x=%4"), "malformed percent-encoding at offset 13 of the request target");
   EXPECT_EQ(refusal("/v1/m%zz"), "malformed percent-encoding at offset 5 of the request target");
+}
+
+TEST_F(CoreTest, TheBearerSchemeIsCaseInsensitive) {
+  for (const char* scheme : {"Bearer ", "bearer ", "BEARER ", "bEaReR "}) {
+    EXPECT_TRUE(service_->authorized(std::string(scheme) + kTestToken)) << scheme;
+  }
+  for (const std::string& wrong : {std::string("Bearer  ") + kTestToken, std::string("Basic ") + kTestToken,
+                                   std::string("Bearer"), std::string("Bearerx") + kTestToken}) {
+    EXPECT_FALSE(service_->authorized(wrong)) << wrong;
+  }
 }
 
 TEST(HttpQuery, ETagComparison) {

@@ -118,7 +118,9 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
                                            int band) {
   const std::string name = file_name(digest, band);
   const std::filesystem::path path = directory / name;
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: a FIFO under a band file's name must not block the worker (or the start-up
+  // scan of bands_available) waiting for a writer; it is refused below as not a regular file.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) {
     const int error = errno;
     if (error != ENOENT) report("coefficient cache: " + path.string() + ": cannot open (" + errno_text(error) + ")");
@@ -131,6 +133,17 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
   std::string reason;
   const std::size_t expected = file_bytes(key_text.size(), band);
   bool read_ok = ::fstat(fd, &st) == 0;
+  if (read_ok && !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    report("coefficient cache: " + path.string() +
+           ": damaged file (not a regular file: a FIFO, device or directory under a band file's name); removed, "
+           "recomputing");
+    ::unlink(path.c_str());  // fails for a directory, which then stays: every write will report it
+    std::lock_guard lock(mutex);
+    disk_forget_locked(name);
+    ++stats.corrupt_files;
+    return nullptr;
+  }
   if (read_ok) {
     // Never allocate what a damaged size field of the filesystem claims: one byte more than
     // expected is enough to know the file is wrong.

@@ -3,18 +3,24 @@
 #include "chihat/store/coefficient_cache.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <latch>
+#include <limits>
 #include <mutex>
 #include <numeric>
 #include <random>
 #include <thread>
 
 #include "chihat/bands/bands.hpp"
+#include "chihat/base/sha1.hpp"
 #include "chihat/mesh/content_hash.hpp"
 #include "chihat/exact/exact_frame_engine.hpp"
 #include "chihat/mesh/mesh_check.hpp"
@@ -344,6 +350,53 @@ TEST(CoefficientCache, RetiredLayoutEntriesAreReplaced) {
   std::string magic(8, '\0');
   in.read(magic.data(), 8);
   EXPECT_EQ(magic, "CHIHATBF") << "rewritten as a band file";
+}
+
+// Hostile cache directories (issue 21): a FIFO under a band file's name must not block (open
+// without O_NONBLOCK waited for a writer forever), and a forged file of NaNs with a valid
+// checksum must not be served: both are reported as damaged, removed and recomputed.
+TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
+  TempDir dir;
+  const ModelSource s = source_of(small_mesh());
+  CacheOptions options;
+  options.disk_directory = dir.path();
+  {
+    CoefficientCache cache(options);
+    ASSERT_TRUE(cache.bands(s, 0, 2));
+  }
+  ASSERT_EQ(::unlink(band_file(dir.path(), s, 1).c_str()), 0);
+  ASSERT_EQ(::mkfifo(band_file(dir.path(), s, 1).c_str(), 0600), 0);
+  {
+    // Band 2 rewritten with NaN values and a recomputed SHA-1: a forger's file, or a bug's.
+    const auto path = band_file(dir.path(), s, 2);
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    in.close();
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    const std::size_t first_value = bytes.size() - 20 - 16 * band_size(2);
+    std::memcpy(bytes.data() + first_value, &nan, sizeof nan);
+    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  std::vector<std::string> messages;
+  std::mutex m;
+  options.diagnostics = [&](std::string_view line) {
+    std::lock_guard lock(m);
+    messages.emplace_back(line);
+  };
+  CoefficientCache cache(options);
+  std::vector<BandOrigin> origins;
+  auto r = cache.bands(s, 0, 2, [&](int, BandOrigin o) { origins.push_back(o); });
+  ASSERT_TRUE(r);
+  EXPECT_EQ(origins, (std::vector<BandOrigin>{BandOrigin::kDisk, BandOrigin::kComputed, BandOrigin::kComputed}));
+  for (const auto& c : (*r)[2]->values) EXPECT_TRUE(std::isfinite(c.real()) && std::isfinite(c.imag()));
+  EXPECT_EQ(cache.stats().corrupt_files, 2u);
+  ASSERT_EQ(messages.size(), 2u);
+  EXPECT_NE(messages[0].find("not a regular file"), std::string::npos) << messages[0];
+  EXPECT_NE(messages[1].find("not finite"), std::string::npos) << messages[1];
+  EXPECT_TRUE(std::filesystem::is_regular_file(band_file(dir.path(), s, 1))) << "rewritten as a band file";
 }
 
 TEST(CoefficientCache, DiskBudgetEvictsOldestFilesFirst) {
