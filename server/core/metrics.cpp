@@ -117,6 +117,8 @@ std::string render_metrics(const Metrics& m, const MetricsSnapshot& s, const Ser
       {"chihat_cache_shared_waits_total", kCounter, "Look-ups that waited for a concurrent computation.",
        s.cache.shared_waits},
       {"chihat_cache_computed_coefficients_total", kCounter, "Coefficients computed.", s.cache.computed_coefficients},
+      {"chihat_cache_derived_bands_total", kCounter, "Selection bands derived from a nearby selection's.",
+       s.cache.derived_bands},
       {"chihat_cache_memory_bytes", kGauge, "Bytes held by the in-memory cache.", s.cache.memory_bytes},
       {"chihat_cache_memory_entries", kGauge, "Bands held in memory.", s.cache.memory_entries},
       {"chihat_cache_memory_evictions_total", kCounter, "Bands evicted from memory.", s.cache.memory_evictions},

@@ -111,21 +111,26 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
       }
     }
     slot.validated = true;
-    if (source.triangles) {
-      // The selection closed by cone triangles from the frame centre: the same fan, and a closed
-      // surface, so the vectorised frame engine computes it (2–3 ns per triangle·coefficient
-      // instead of the scalar fan's ~300; docs/exact-engine.md).
-      slot.selection_surface.emplace(close_selection(mesh, *source.triangles, source.frame.centre()));
-    }
+  }
+  if (source.triangles && !slot.derivation_decided) plan_derivation(source, key, key.text(), slot);
+  if (slot.derivation) {
+    if (options.on_compute) options.on_compute(key, band);
+    if (BandPtr derived = derive(source, band, slot)) return derived;
   }
   if (!source.triangles && !slot.spectrum_decided) consider_spectrum(source, key, band, slot);
   const bool from_grid = slot.grid && band <= slot.grid->K;
   if (!from_grid && (!slot.frame_engine || slot.frame_engine->max_band() < band)) {
+    if (source.triangles && !slot.selection_surface) {
+      // The selection closed by cone triangles from the frame centre: the same fan, and a closed
+      // surface, so the vectorised frame engine computes it (2–3 ns per triangle·coefficient
+      // instead of the scalar fan's ~300; docs/exact-engine.md §8).
+      slot.selection_surface.emplace(close_selection(*source.mesh, *source.triangles, source.frame.centre()));
+    }
     // Built only when needed: its phase tables cost O(V·max_band), wasted when a spectrum serves.
     slot.frame_engine.emplace(source.triangles ? *slot.selection_surface : *source.mesh, source.frame,
                               std::max(slot.max_band, band));
   }
-  if (options.on_compute) options.on_compute(key, band);
+  if (options.on_compute && !slot.derivation) options.on_compute(key, band);  // else called above
   const std::vector<Wavenumber> ks = band_wavenumbers(band);
   auto values = std::make_shared<BandValues>();
   values->band = band;

@@ -106,5 +106,55 @@ TEST(CloseSelection, CachedSelectionBandsAreTheFanOfTheirTriangles) {
   EXPECT_GE(checked, 10);
 }
 
+// A viewer's next view: a box selection grown by ~10 % of its triangles, and one shrunk. Their
+// bands are derived from the first view's (base + added − removed: "Incremental views" in
+// coefficient_cache.hpp) and must be the fan of their own triangles within 1e-12·V/L³; a
+// selection far from every recent one is computed directly.
+TEST(CloseSelection, NearbySelectionsAreDerivedFromRecentOnes) {
+  auto solid = load_solid(test::shared_dir() / "meshes" / "bob-11k.ply");
+  ASSERT_TRUE(solid.ok()) << solid.error().message;
+  auto mesh = std::make_shared<const TriangleMesh>(solid->mesh);
+  const ModelFrame frame = *ModelFrame::around(solid->report.bbox);
+  const BoundingBox box = solid->report.bbox;
+  const double l = frame.period();
+  const double bound = 1e-12 * solid->report.volume / (l * l * l);
+  const auto at_x = [&](double fraction) {
+    return Selection::box(box.min, {box.min.x + fraction * (box.max.x - box.min.x), box.max.y, box.max.z});
+  };
+  CoefficientCache cache(CacheOptions{});
+  const auto source = [&](const Selection& s) {
+    auto r = make_model_source(mesh, frame, s);
+    EXPECT_TRUE(r.ok());
+    return *r;
+  };
+  const ModelSource first = source(at_x(0.5));
+  ASSERT_TRUE(cache.bands(first, 0, 6));
+  EXPECT_EQ(cache.stats().derived_bands, 0u);
+  std::uint64_t derived = 0;
+  for (const double fraction : {0.55, 0.45}) {
+    const ModelSource next = source(at_x(fraction));
+    const double change = std::abs(static_cast<double>(next.triangles->size()) - static_cast<double>(first.triangles->size())) /
+                          static_cast<double>(next.triangles->size());
+    EXPECT_GT(change, 0.03) << fraction;
+    EXPECT_LT(change, 0.3) << fraction;
+    auto bands = cache.bands(next, 0, 6);
+    ASSERT_TRUE(bands.ok());
+    derived += 7;
+    EXPECT_EQ(cache.stats().derived_bands, derived) << fraction;
+    const ExactTransform fan(*mesh, *next.triangles, frame.centre());
+    for (int b = 0; b <= 6; ++b) {
+      const auto ks = band_wavenumbers(b);
+      const auto expected = fourier_coefficients(fan, frame, ks);
+      for (std::size_t i = 0; i < ks.size(); ++i) {
+        ASSERT_LE(std::abs((*bands)[static_cast<std::size_t>(b)]->values[i] - expected[i]), bound) << fraction << " " << b;
+      }
+    }
+  }
+  // The right half shares nothing with the left ones: computed directly.
+  const ModelSource far = source(Selection::box({box.min.x + 0.6 * (box.max.x - box.min.x), box.min.y, box.min.z}, box.max));
+  ASSERT_TRUE(cache.bands(far, 0, 2));
+  EXPECT_EQ(cache.stats().derived_bands, derived);
+}
+
 }  // namespace
 }  // namespace chihat

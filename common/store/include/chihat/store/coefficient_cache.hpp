@@ -32,6 +32,15 @@
 // frame centre over its boundary edges (close_selection, selection.hpp: the same fan, within a
 // few 1e-15·V/L³ of ExactTransform's). band_size(b) ≈ 2π b².
 //
+// Incremental views (selections only): the last kRecentSelections (16) selections computed are
+// remembered per cache (their triangle lists, shared with their sources). A selection whose
+// symmetric difference with one of the same model is at most half its own size gets each band
+// as that selection's band (from memory or disk) plus the fan of the triangles it adds minus the
+// fan of those it drops — both difference sets closed by cones and run through the frame engine
+// — so a viewer's next view costs its change, not its size; exact to rounding (within a few
+// 1e-15·V/L³ of a direct computation; chains of derivations restart after 32 steps). When the base
+// band is in neither tier the band is computed directly. CacheStats::derived_bands counts them.
+//
 // Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
 // (SpectrumEngine::estimated_seconds × kFillMargin against estimated_frame_seconds,
 // docs/spectrum-engine.md §9) compares the exact engine on the missing bands with one
@@ -158,6 +167,7 @@ struct CacheStats {
   std::uint64_t corrupt_files = 0;         // detected, reported and deleted
   std::uint64_t spectrum_fills = 0;        // full-spectrum (SpectrumEngine) computations
   std::uint64_t prefetched_bands = 0;      // bands a band() fill stored beyond the one asked for
+  std::uint64_t derived_bands = 0;         // selection bands derived from a nearby selection's
   std::size_t memory_entries = 0;
   std::size_t memory_bytes = 0;
   std::size_t disk_files = 0;
