@@ -28,6 +28,7 @@ add_executable(chihat_tests
   common/recon/transfer_test.cpp
   common/tools/recon_tool_test.cpp
   common/spectrum/spectrum_engine_test.cpp
+  common/spectrum/nufft_test.cpp
   fuzz/fuzz_regression_test.cpp
 )
 target_link_libraries(chihat_tests PRIVATE chihat::common chihat::proto chihat::wire GTest::gtest GTest::gtest_main
