@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <latch>
 #include <limits>
 #include <mutex>
@@ -56,6 +57,18 @@ std::vector<std::filesystem::path> cache_files(const std::filesystem::path& dir)
 std::filesystem::path band_file(const std::filesystem::path& dir, const ModelSource& s, int band) {
   return dir / (model_key(s).digest() + "-" + std::to_string(band) + ".chb");
 }
+
+// The cache's diagnostics lines, collected from any thread.
+struct Diagnostics {
+  std::mutex mutex;
+  std::vector<std::string> lines;
+  std::function<void(std::string_view)> sink() {
+    return [this](std::string_view line) {
+      std::lock_guard lock(mutex);
+      lines.emplace_back(line);
+    };
+  }
+};
 
 TEST(CoefficientCache, ValuesAreTheFourierCoefficientsOfTheSelection) {
   const auto mesh = small_mesh();
@@ -284,12 +297,9 @@ TEST(CoefficientCache, DamagedFilesAreReportedDeletedAndRecomputed) {
   rewrite(band_file(dir.path(), s, 4), [](std::string& b) { b[0] = 'X'; });
   rewrite(band_file(dir.path(), s, 5), [](std::string& b) { b.push_back('\0'); });
 
-  std::vector<std::string> messages;
-  std::mutex m;
-  options.diagnostics = [&](std::string_view line) {
-    std::lock_guard lock(m);
-    messages.emplace_back(line);
-  };
+  Diagnostics log;
+  options.diagnostics = log.sink();
+  std::vector<std::string>& messages = log.lines;
   {
     CoefficientCache cache(options);
     std::vector<BandOrigin> origins;
@@ -328,14 +338,11 @@ TEST(CoefficientCache, RetiredLayoutEntriesAreReplaced) {
     std::ofstream out(band_file(dir.path(), s, 2), std::ios::binary);
     out << "CHIHATCB" << std::string(200, '\0');
   }
-  std::vector<std::string> messages;
-  std::mutex m;
+  Diagnostics log;
   CacheOptions options;
   options.disk_directory = dir.path();
-  options.diagnostics = [&](std::string_view line) {
-    std::lock_guard lock(m);
-    messages.emplace_back(line);
-  };
+  options.diagnostics = log.sink();
+  const std::vector<std::string>& messages = log.lines;
   CoefficientCache cache(options);
   BandOrigin origin = BandOrigin::kMemory;
   auto r = cache.band(s, 2, &origin);
@@ -380,12 +387,9 @@ TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   }
-  std::vector<std::string> messages;
-  std::mutex m;
-  options.diagnostics = [&](std::string_view line) {
-    std::lock_guard lock(m);
-    messages.emplace_back(line);
-  };
+  Diagnostics log;
+  options.diagnostics = log.sink();
+  std::vector<std::string>& messages = log.lines;
   CoefficientCache cache(options);
   std::vector<BandOrigin> origins;
   auto r = cache.bands(s, 0, 2, [&](int, BandOrigin o) { origins.push_back(o); });
