@@ -112,9 +112,9 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
     }
     slot.validated = true;
   }
+  if (options.on_compute) options.on_compute(key, band);
   if (source.triangles && !slot.derivation_decided) plan_derivation(source, key, key.text(), slot);
   if (slot.derivation) {
-    if (options.on_compute) options.on_compute(key, band);
     if (BandPtr derived = derive(source, band, slot)) return derived;
   }
   if (!source.triangles && !slot.spectrum_decided) consider_spectrum(source, key, band, slot);
@@ -130,7 +130,6 @@ Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, cons
     slot.frame_engine.emplace(source.triangles ? *slot.selection_surface : *source.mesh, source.frame,
                               std::max(slot.max_band, band));
   }
-  if (options.on_compute && !slot.derivation) options.on_compute(key, band);  // else called above
   const std::vector<Wavenumber> ks = band_wavenumbers(band);
   auto values = std::make_shared<BandValues>();
   values->band = band;
