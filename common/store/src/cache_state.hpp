@@ -17,7 +17,6 @@
 #include <vector>
 
 #include "chihat/exact/exact_frame_engine.hpp"
-#include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/spectrum/spectrum_engine.hpp"
 #include "chihat/store/coefficient_cache.hpp"
