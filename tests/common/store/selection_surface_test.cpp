@@ -6,8 +6,10 @@
 
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <map>
 #include <numeric>
+#include <string_view>
 #include <utility>
 
 #include "chihat/bands/bands.hpp"
@@ -52,6 +54,11 @@ TEST(CloseSelection, IsClosedAndKeepsOnlyTheUsedVertices) {
   EXPECT_TRUE(close_selection(cube, {}, {0, 0, 0}).triangles.empty());
 }
 
+// "samples/x.ply" or "reference/x.off": a mesh of the repository.
+std::filesystem::path repository_mesh(std::string_view name) {
+  return name.starts_with("samples/") ? test::data_dir() / ".." / ".." / name : test::data_dir() / name;
+}
+
 // The view of bob-11k that the wire snapshot streams: front-facing triangles only, so the
 // boundary runs along the silhouette.
 FrustumSelection bob_view() {
@@ -61,17 +68,18 @@ FrustumSelection bob_view() {
 
 // Bands 0..6 of selections of real meshes from the cache against the fan of the same triangles.
 TEST(CloseSelection, CachedSelectionBandsAreTheFanOfTheirTriangles) {
+  // Meshes in the repository (samples/, tests/data/reference/), so a clean clone runs it.
   const std::vector<std::pair<const char*, std::vector<Selection>>> cases = {
-      {"knight-1k.ply", {Selection::box({0, 0, 0}, {1, 0.5, 1}), Selection::range(0, 500)}},
-      {"plate-holes-1k.ply", {Selection::sphere({100, 150, 6}, 60), Selection::box({0, 0, 0}, {100, 150, 13})}},
-      {"spot-6k.ply", {Selection::range(300, 2900), Selection::sphere({0, 0, 0}, 0.4)}},
-      {"bob-11k.ply", {Selection::box({-9, -9, -9}, {0, 9, 9}), Selection::frustum(bob_view())}},
-      {"fandisk-13k.ply", {Selection::range(0, 3000), Selection::indices({1, 5, 9, 400, 401, 402, 7000})}},
-      {"rocker-arm-20k.ply", {Selection::range(5000, 8000)}},
+      {"reference/knight-1k.ply", {Selection::box({0, 0, 0}, {1, 0.5, 1}), Selection::range(0, 500)}},
+      {"samples/plate-holes-1k.ply", {Selection::sphere({100, 150, 6}, 60), Selection::box({0, 0, 0}, {100, 150, 13})}},
+      {"samples/spot-6k.ply", {Selection::range(300, 2900), Selection::sphere({0, 0, 0}, 0.4)}},
+      {"samples/bob-11k.ply", {Selection::box({-9, -9, -9}, {0, 9, 9}), Selection::frustum(bob_view())}},
+      {"reference/polycube-t.off", {Selection::range(0, 40), Selection::indices({1, 5, 9, 30, 31, 32, 50})}},
+      {"reference/torus-32x16.off", {Selection::range(100, 700)}},
   };
   int checked = 0;
   for (const auto& [name, selections] : cases) {
-    const auto path = test::shared_dir() / "meshes" / name;
+    const auto path = repository_mesh(name);
     if (!std::filesystem::exists(path)) {
       ADD_FAILURE() << path << " missing";
       continue;
@@ -111,7 +119,7 @@ TEST(CloseSelection, CachedSelectionBandsAreTheFanOfTheirTriangles) {
 // coefficient_cache.hpp) and must be the fan of their own triangles within 1e-12·V/L³; a
 // selection far from every recent one is computed directly.
 TEST(CloseSelection, NearbySelectionsAreDerivedFromRecentOnes) {
-  auto solid = load_solid(test::shared_dir() / "meshes" / "bob-11k.ply");
+  auto solid = load_solid(repository_mesh("samples/bob-11k.ply"));
   ASSERT_TRUE(solid.ok()) << solid.error().message;
   auto mesh = std::make_shared<const TriangleMesh>(solid->mesh);
   const ModelFrame frame = *ModelFrame::around(solid->report.bbox);
