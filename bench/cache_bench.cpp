@@ -14,6 +14,8 @@
 // just written), so they measure the cache's decode + checksum path, not the device.
 #include <unistd.h>
 
+#include <tbb/task_arena.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -114,7 +116,7 @@ MeshEdit one_percent_edit(const TriangleMesh& mesh, double fraction) {
 }
 
 // One fill of bands 0..B of a whole model, two ways (the table of docs/PERFORMANCE.md §cache):
-// "before" = the exact frame engine band by band (CacheOptions::spectrum_tolerance = 0), measured
+// "before" = the exact frame engine band by band (PlannerOptions::spectrum_tolerance = 0), measured
 // when the sampled cost says it fits the budget, else extrapolated from a timed sample of band B
 // (ns per pair there, times every pair of bands 0..B); "after" = the default cache, whose cost
 // model picks the exact engine or one SpectrumEngine run. Max error of "after" against the exact
@@ -135,7 +137,7 @@ void fill_rows(const std::string& name, const ModelSource& source, const std::ve
     bool before_estimated = true;
     if (before <= budget) {
       CacheOptions o;
-      o.spectrum_tolerance = 0;
+      o.planner.spectrum_tolerance = 0;
       CoefficientCache cache(o);
       t0 = Clock::now();
       auto r = cache.bands(source, 0, B);
@@ -166,10 +168,12 @@ void fill_rows(const std::string& name, const ModelSource& source, const std::ve
         worst = std::max(worst, std::abs((*after)[static_cast<std::size_t>(b)]->values[idx[j]] - want[j]) / vf);
       }
     }
-    // The cost model's view of the same choice (what consider_spectrum compares).
-    const double model_exact =
-        SpectrumEngine::estimated_frame_seconds(tris, cumulative_size(B), 0);
-    const double model_spectrum = SpectrumEngine().estimated_seconds(mesh, source.frame, B, 0);
+    // The planner's cost model's view of the same choice (nominal constants, not calibrated).
+    const CostModel cost;
+    double model_exact = 1e-9 * static_cast<double>(tris) * cost.frame_build_ns_per_triangle;
+    const int threads = tbb::this_task_arena::max_concurrency();
+    for (int b = 1; b <= B; ++b) model_exact += cost.exact_band_seconds(tris, b, threads);
+    const double model_spectrum = cost.spectrum_scale * SpectrumEngine().estimated_seconds(mesh, source.frame, B, 0);
     std::printf("%-18s %7zu %4d %8zu | %11s %11s %8.1fx | %-8s | %.1e | %5.1f ns/pair | %9s %9s\n", name.c_str(),
                 tris, B, cumulative_size(B), format_seconds(before, before_estimated).c_str(),
                 format_seconds(after_s, false).c_str(), before / after_s, st.spectrum_fills ? "spectrum" : "exact",

@@ -53,6 +53,8 @@ struct ServerFlags {
   std::string models_dir, cache_dir, listen = "127.0.0.1", token, token_file, log_level = "info";
   std::uint64_t memory_budget = std::uint64_t{512} << 20, disk_budget = std::uint64_t{4} << 30;
   int port = 8080, workers = 0, io_threads = 1;
+  int precompute_bands = 32;
+  bool calibrate = true;
   std::vector<std::string> cors_origins;
   ServerLimits limits;
   double send_stall_s = std::chrono::duration<double>(limits.send_stall_timeout).count();
@@ -77,6 +79,13 @@ void add_service_flags(CLI::App& app, ServerFlags& f) {
   app.add_option("--token-file", f.token_file, "File holding the bearer token")->check(CLI::ExistingFile);
   app.add_option("--workers", f.workers, "Computation threads (0: one per core)")->check(CLI::Range(0, 1024))->capture_default_str();
   app.add_option("--io-threads", f.io_threads, "Network threads")->check(CLI::Range(1, 64))->capture_default_str();
+  app.add_option("--precompute-bands", f.precompute_bands,
+                 "Compute bands 0..B of every model loaded or uploaded in the background, clients first (-1: none)")
+      ->check(CLI::Range(-1, kMaxSupportedBand))
+      ->capture_default_str();
+  app.add_flag("--calibrate,!--no-calibrate", f.calibrate,
+               "Measure the engines at start-up (~0.2 s) so the band planner's cost model fits this machine")
+      ->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error or off")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
       ->capture_default_str();
@@ -145,6 +154,7 @@ std::variant<ServiceOptions, std::string> service_options(ServerFlags& f) {
   ServiceOptions options;
   options.limits = f.limits;
   options.workers = f.workers;
+  options.precompute_bands = f.precompute_bands;
   options.cors_origins = f.cors_origins;
   options.server_name = std::string("chihat/") + CHIHAT_VERSION;
   options.cache.memory_budget_bytes = static_cast<std::size_t>(f.memory_budget);
@@ -174,6 +184,7 @@ void load_models(Service& service, const ServerFlags& f) {
                  model->stats.triangles, model->stats.vertices, model->stats.volume,
                  model->availability->available(), model->name);
     service.catalog().put(model);
+    service.precompute(model);
   }
   spdlog::info("{} model(s) from {}", load.models.size(), f.models_dir);
 }
@@ -208,6 +219,12 @@ int main(int argc, char** argv) {
   Service service(std::move(std::get<ServiceOptions>(options)), [](LogLevel level, std::string_view message) {
     spdlog::log(to_spdlog(level), "{}", message);
   });
+  if (flags.calibrate) {
+    const CostModel m = service.cache().planner().calibrate();
+    spdlog::info("cost model calibrated in {:.3f} s: exact engine {:.2f} ns per triangle·coefficient, {:.0f} ns "
+                 "per triangle to prepare; spectrum engine x{:.2f} its stage model",
+                 m.calibration_seconds, m.frame_ns_per_pair, m.frame_build_ns_per_triangle, m.spectrum_scale);
+  }
   if (!flags.models_dir.empty()) load_models(service, flags);
   spdlog::info("{} computation thread(s), {} network thread(s), writing {}", service.pool().workers(), flags.io_threads,
                service.writing_enabled() ? "enabled (bearer token)" : "disabled");

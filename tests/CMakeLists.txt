@@ -19,6 +19,7 @@ add_executable(chihat_tests
   proto/proto_test.cpp
   proto/wire_test.cpp
   common/mesh/selection_test.cpp
+  common/store/band_planner_test.cpp
   common/store/coefficient_cache_test.cpp
   common/store/mesh_edit_test.cpp
   common/store/selection_surface_test.cpp

@@ -5,7 +5,8 @@ chihat_core_library(store
   src/coefficient_cache.cpp
   src/cache_disk_tier.cpp
   src/cache_entry_file.cpp
-  src/cache_derivation.cpp
+  src/planner_derivation.cpp
+  src/band_planner.cpp
   src/model_edit.cpp
   PUBLIC chihat::bands chihat::spectrum
 )

@@ -37,12 +37,23 @@ bool ComputePool::submit(std::function<void()> job) {
   return true;
 }
 
+bool ComputePool::submit_background(std::function<void()> job) {
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_) return false;
+    background_.push_back(std::move(job));
+  }
+  wake_.notify_one();
+  return true;
+}
+
 void ComputePool::stop() {
-  std::deque<std::function<void()>> dropped;
+  std::deque<std::function<void()>> dropped, dropped_background;
   {
     std::lock_guard lock(mutex_);
     stopping_ = true;
     dropped.swap(queue_);
+    dropped_background.swap(background_);
   }
   wake_.notify_all();
   // `dropped` dies here, outside the lock: the captured sessions may run destructors that
@@ -65,15 +76,27 @@ std::size_t ComputePool::queued() const {
   return queue_.size();
 }
 
+std::size_t ComputePool::background_queued() const {
+  std::lock_guard lock(mutex_);
+  return background_.size();
+}
+
 void ComputePool::work() {
   for (;;) {
     std::function<void()> job;
+    bool background = false;
     {
       std::unique_lock lock(mutex_);
-      wake_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+      wake_.wait(lock, [this] { return stopping_ || !queue_.empty() || (!background_.empty() && !background_running_); });
       if (stopping_) break;
-      job = std::move(queue_.front());
-      queue_.pop_front();
+      if (!queue_.empty()) {
+        job = std::move(queue_.front());
+        queue_.pop_front();
+      } else {
+        job = std::move(background_.front());
+        background_.pop_front();
+        background = background_running_ = true;
+      }
       ++running_;
     }
     try {
@@ -85,6 +108,13 @@ void ComputePool::work() {
     }
     job = nullptr;
     --running_;
+    if (background) {
+      {
+        std::lock_guard lock(mutex_);
+        background_running_ = false;
+      }
+      wake_.notify_one();  // the next background job may start
+    }
   }
   std::lock_guard lock(mutex_);
   --live_threads_;

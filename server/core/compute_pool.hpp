@@ -9,6 +9,10 @@
 // waits for another thread's computation), and a blocking task could be picked up by a thread
 // waiting inside that very computation's parallel loop — a deadlock. Plain threads block safely.
 //
+// Background jobs (precomputation, --precompute-bands) wait in a second queue: a worker takes one
+// only when no client job is queued, and at most one runs at a time, so a client's request waits
+// for at most the one background step in progress (a band, or a fill) and never for the queue.
+//
 // Jobs are opaque functions; a job must not throw (one that does is caught and counted) and must
 // not wait for another job (the pool would deadlock once every worker waited).
 // Thread safety: every method may be called from any thread. Complexity: O(1) per submit.
@@ -35,6 +39,8 @@ class ComputePool {
 
   // Queues a job; false (the job is destroyed unrun) once the pool is stopped.
   bool submit(std::function<void()> job);
+  // Queues a background job (see above); false once the pool is stopped.
+  bool submit_background(std::function<void()> job);
   // Takes no more jobs and destroys the queued ones unrun (their captured state is released
   // on this thread); running jobs finish. Idempotent.
   void stop();
@@ -43,7 +49,8 @@ class ComputePool {
   bool join_for(std::chrono::milliseconds timeout);
 
   int workers() const { return workers_; }
-  std::size_t queued() const;
+  std::size_t queued() const;             // client jobs waiting
+  std::size_t background_queued() const;  // background jobs waiting
   std::size_t running() const { return running_.load(); }
   std::uint64_t failed_jobs() const { return failed_jobs_.load(); }
 
@@ -57,6 +64,8 @@ class ComputePool {
   std::condition_variable wake_;
   std::condition_variable exited_;
   std::deque<std::function<void()>> queue_;
+  std::deque<std::function<void()>> background_;
+  bool background_running_ = false;
   bool stopping_ = false;
   int live_threads_ = 0;
   std::atomic<std::size_t> running_{0};

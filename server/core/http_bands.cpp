@@ -149,12 +149,14 @@ Response get_bands(Service& service, const Request& request, const Target& targe
   set.encoding = encoding;
   set.from = from;
   set.to = to;
+  auto plan = service.plan(*model, resolved->source, from, to);
+  if (!plan) return from_error(service, request, plan.error());
   for (int b = from; b <= to; ++b) {
     if (!service.ready()) {
       return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
                             "server is shutting down");
     }
-    auto band = service.band(*model, resolved->source, b);
+    auto band = service.band(*model, resolved->source, b, plan->step_for(b));
     if (!band) return from_error(service, request, band.error());
     set.bands.push_back(std::move(*band));
   }

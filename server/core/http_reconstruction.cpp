@@ -22,9 +22,11 @@ namespace {
 Result<ModelBands> model_bands(Service& service, const Model& model, int to) {
   ModelBands out{model.source.frame, {}};
   out.bands.reserve(static_cast<std::size_t>(to + 1));
+  auto plan = service.plan(model, model.source, 0, to);
+  if (!plan) return plan.error();
   for (int b = 0; b <= to; ++b) {
     if (!service.ready()) return make_error(ErrorCode::kInternal, "server is shutting down");
-    auto band = service.band(model, model.source, b);
+    auto band = service.band(model, model.source, b, plan->step_for(b));
     if (!band) return band.error();
     out.bands.push_back((*band)->values);
   }

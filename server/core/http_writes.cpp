@@ -126,6 +126,7 @@ Response put_model(Service& service, const Request& request, const Target& targe
   if (!model) return from_error(service, request, model.error());
   const bool created = service.catalog().put(*model);
   service.metrics().uploads.fetch_add(1);
+  service.precompute(*model);
   json body = model_json(**model, service.limits().max_band);
   body["warnings"] = warnings;
   Response r = json_response(service, request, created ? http::status::created : http::status::ok, body);
@@ -180,6 +181,7 @@ Response patch_model(Service& service, const Request& request, const Target& tar
                           "model '" + model->id + "' changed during the edit; retry");
   }
   service.metrics().edits.fetch_add(1);
+  service.precompute(replacement);
   return json_response(service, request, http::status::ok, model_json(*replacement, service.limits().max_band));
 }
 

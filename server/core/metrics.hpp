@@ -42,6 +42,8 @@ struct Metrics {
   std::atomic<std::uint64_t> uploads{0};
   std::atomic<std::uint64_t> edits{0};
   std::atomic<std::uint64_t> deletes{0};
+  std::atomic<std::uint64_t> precomputed_bands{0};        // bands the background precomputation went through
+  std::atomic<std::int64_t> precompute_models_pending{0}; // models whose precomputation is queued or running
 
   void count_request(int status);
   std::map<int, std::uint64_t> requests_by_status() const;
@@ -57,7 +59,9 @@ struct MetricsSnapshot {
   std::size_t models = 0;
   std::size_t compute_queued = 0;
   std::size_t compute_running = 0;
+  std::size_t compute_background_queued = 0;
   int compute_workers = 0;
+  PlannerStats planner;
   bool ready = false;
   double uptime_seconds = 0;
 };

@@ -1,7 +1,9 @@
 #include "core/service.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cstdio>
+#include <optional>
 #include <thread>
 #include <utility>
 
@@ -46,7 +48,7 @@ CacheOptions Service::cache_options(CacheOptions cache) {
     if (chained) chained(key, b);
   };
   // 0: oneTBB's shared pool, which ComputePool caps at --workers threads.
-  cache.eval.threads = 0;
+  cache.planner.eval.threads = 0;
   return cache;
 }
 
@@ -69,29 +71,63 @@ namespace {
 struct ComputeContext {
   const Model* model = nullptr;
   std::size_t triangles = 0;
+  const PlanStep* step = nullptr;
   double estimate_seconds = 0;
   bool long_work = false;
 };
 thread_local const ComputeContext* current_compute = nullptr;
+
+bool is_long(double seconds) { return seconds * 1000 >= static_cast<double>(kLongComputation.count()); }
 
 }  // namespace
 
 void Service::on_compute(int b) const {
   const ComputeContext* context = current_compute;
   if (!context || !context->long_work) return;
-  char line[256];
-  std::snprintf(line, sizeof line, "model %s band %d: computing %zu coefficients over %zu triangles (~%.1f s)",
-                context->model->id.c_str(), b, band_size(b), context->triangles, context->estimate_seconds);
+  char line[320];
+  if (context->step && context->step->engine == PlanEngine::kSpectrum) {
+    std::snprintf(line, sizeof line,
+                  "model %s band %d: full-spectrum fill of K = %d over %zu triangles (~%.1f s); bands %d..%d "
+                  "follow from it at once",
+                  context->model->id.c_str(), b, context->step->K, context->triangles, context->estimate_seconds,
+                  context->step->first, context->step->last);
+  } else {
+    std::snprintf(line, sizeof line, "model %s band %d: computing %zu coefficients over %zu triangles (~%.1f s)",
+                  context->model->id.c_str(), b, band_size(b), context->triangles, context->estimate_seconds);
+  }
   log(LogLevel::kInfo, line);
 }
 
-Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int b) {
+void Service::log_plan(const Model& model, const ModelSource& source, int from, int to, const BandPlan& plan) const {
+  char head[160];
+  std::snprintf(head, sizeof head, "model %s%s bands %d..%d, %zu triangles: ", model.id.c_str(),
+                source.triangles ? " (selection)" : "", from, to, plan.triangles);
+  log(is_long(plan.seconds) ? LogLevel::kInfo : LogLevel::kDebug, std::string(head) + "plan " + plan.describe());
+}
+
+Result<BandPlan> Service::plan(const Model& model, const ModelSource& source, int from, int to) {
+  Result<BandPlan> plan = [&]() -> Result<BandPlan> {
+    try {
+      return cache_->plan(source, from, to);
+    } catch (const std::exception& e) {
+      return make_error(ErrorCode::kInternal, std::string("band plan failed: ") + e.what());
+    }
+  }();
+  if (plan) log_plan(model, source, from, to, *plan);
+  return plan;
+}
+
+Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int b, const PlanStep* step) {
   ComputeContext context;
   context.model = &model;
   context.triangles = source.triangles ? source.triangles->size() : model.stats.triangles;
-  context.estimate_seconds = static_cast<double>(context.triangles) * static_cast<double>(band_size(b)) *
-                             kSecondsPerTriangleCoefficient / pool_.workers();
-  context.long_work = context.estimate_seconds * 1000 >= static_cast<double>(kLongComputation.count());
+  context.step = step && b >= step->first && b <= step->last ? step : nullptr;
+  if (context.step && context.step->engine == PlanEngine::kSpectrum) {
+    context.estimate_seconds = context.step->seconds;
+  } else {
+    context.estimate_seconds = cache_->planner().cost_model().exact_band_seconds(context.triangles, b, pool_.workers());
+  }
+  context.long_work = is_long(context.estimate_seconds);
   const auto start = std::chrono::steady_clock::now();
   BandOrigin origin = BandOrigin::kMemory;
   Result<BandPtr> result = [&]() -> Result<BandPtr> {
@@ -100,7 +136,7 @@ Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int
       ~Scope() { current_compute = nullptr; }
     } scope(&context);
     try {
-      return cache_->band(source, b, &origin);
+      return cache_->band(source, b, &origin, context.step);
     } catch (const std::exception& e) {
       return make_error(ErrorCode::kInternal, std::string("band computation failed: ") + e.what());
     }
@@ -111,16 +147,67 @@ Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int
     metrics_.bands_computed.fetch_add(1);
     metrics_.compute_nanoseconds.fetch_add(
         static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(elapsed).count()));
-    char line[256];
-    std::snprintf(line, sizeof line, "model %s%s band %d: computed %zu coefficients in %.3f s", model.id.c_str(),
-                  source.triangles ? " (selection)" : "", b, band_size(b),
-                  std::chrono::duration<double>(elapsed).count());
+    char line[320];
+    const char* how = context.step ? plan_engine_name(context.step->engine) : (b == 0 ? "volume" : "exact");
+    std::snprintf(line, sizeof line, "model %s%s band %d: computed %zu coefficients in %.3f s (%s, estimated %.3f s)",
+                  model.id.c_str(), source.triangles ? " (selection)" : "", b, band_size(b),
+                  std::chrono::duration<double>(elapsed).count(), how, context.estimate_seconds);
     log(context.long_work ? LogLevel::kInfo : LogLevel::kDebug, line);
   }
   // Availability is about the model's current content: a source of a replaced model's old
   // content shares no key with it, and selections are not counted.
   if (!source.triangles && source.content_hash == model.source.content_hash) model.availability->mark(b);
   return result;
+}
+
+struct Service::Precomputation {
+  ModelPtr model;
+  int next = 0;
+  int last = 0;
+  std::optional<BandPlan> plan;
+  std::chrono::steady_clock::time_point started;
+};
+
+void Service::precompute(ModelPtr model) {
+  if (options_.precompute_bands < 0 || !model) return;
+  auto work = std::make_shared<Precomputation>();
+  work->model = std::move(model);
+  work->last = std::min(options_.precompute_bands, options_.limits.max_band);
+  work->started = std::chrono::steady_clock::now();
+  metrics_.precompute_models_pending.fetch_add(1);
+  if (!pool_.submit_background([this, work] { precompute_step(work); })) metrics_.precompute_models_pending.fetch_sub(1);
+}
+
+void Service::precompute_step(std::shared_ptr<Precomputation> work) {
+  const Model& model = *work->model;
+  auto done = [&](const char* why) {
+    metrics_.precompute_models_pending.fetch_sub(1);
+    char line[200];
+    std::snprintf(line, sizeof line, "model %s: precomputation of bands 0..%d %s after %.3f s", model.id.c_str(),
+                  work->last, why,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - work->started).count());
+    log(LogLevel::kInfo, line);
+  };
+  // A model replaced, edited or removed since: its new content has a precomputation of its own.
+  if (!ready() || catalog_.find(model.id) != work->model) return done("stopped");
+  if (!work->plan) {
+    auto plan = this->plan(model, model.source, 0, work->last);
+    if (!plan) {
+      log(LogLevel::kWarn, "model " + model.id + ": precomputation not planned: " + plan.error().message);
+      return done("failed");
+    }
+    work->plan.emplace(std::move(*plan));
+  }
+  auto band = this->band(model, model.source, work->next, work->plan->step_for(work->next));
+  if (!band) {
+    log(LogLevel::kWarn, "model " + model.id + ": precomputation of band " + std::to_string(work->next) +
+                             " failed: " + band.error().message);
+    return done("failed");
+  }
+  metrics_.precomputed_bands.fetch_add(1);
+  if (++work->next > work->last) return done("finished");
+  // One step per job: a client's job queued meanwhile runs before the next step.
+  if (!pool_.submit_background([this, work] { precompute_step(work); })) done("stopped");
 }
 
 bool Service::authorized(std::string_view authorization) const {
@@ -179,6 +266,8 @@ MetricsSnapshot Service::snapshot() const {
   s.models = catalog_.size();
   s.compute_queued = pool_.queued();
   s.compute_running = pool_.running();
+  s.compute_background_queued = pool_.background_queued();
+  s.planner = cache_->planner().stats();
   s.compute_workers = pool_.workers();
   s.ready = ready();
   s.uptime_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();

@@ -33,13 +33,6 @@ using LogSink = std::function<void(LogLevel, std::string_view)>;
 // A band computation expected to take longer than this is logged at info level when it starts
 // and ends (progress of long computations); shorter ones at debug level.
 inline constexpr std::chrono::milliseconds kLongComputation{1000};
-// Per-core cost of one triangle·coefficient, for that estimate only (it picks the log level). Whole
-// models go through ExactFrameEngine: 1.96–2.78 ns per pair on one core, 10k–270k triangles at
-// bands 16–64 (docs/exact-engine.md §6), taken as 3 ns. Selections too, closed by cone triangles
-// (close_selection): 2.1–2.9 ns per selected triangle·coefficient for half of knight-1k, bob-11k
-// and armadillo-86k (bench/exact_bench, "half" rows).
-inline constexpr double kSecondsPerTriangleCoefficient = 3e-9;
-
 struct ServiceOptions {
   ServerLimits limits;
   std::vector<std::string> write_tokens;  // any of them authorizes writes; empty: writing disabled
@@ -47,6 +40,9 @@ struct ServiceOptions {
   CacheOptions cache;                      // diagnostics are routed to the log sink when unset
   int workers = 0;                         // computation threads; 0: hardware concurrency
   std::string server_name = "chihat";      // the Server header
+  // Bands 0..precompute_bands of every model loaded or uploaded are computed in the background
+  // (ComputePool::submit_background: a client's request always goes first); -1: none.
+  int precompute_bands = -1;
 };
 
 class Service {
@@ -68,10 +64,21 @@ class Service {
   bool ready() const { return !draining_.load(); }
   void begin_draining() { draining_.store(true); }
 
+  // The plan for bands from..to of `source` (a source of `model`): which bands are stored, which
+  // are computed exactly, which come from a spectrum fill, with the planner's estimates
+  // (band_planner.hpp). Logged (info when it is estimated to take kLongComputation or more).
+  // O(T) the first time a source is planned, then O(to − from).
+  Result<BandPlan> plan(const Model& model, const ModelSource& source, int from, int to);
   // Band b of `source` (a source of `model`) from the cache, computing it on the calling thread
-  // if needed: call from a computation thread only. Counts computations and their time in the
-  // metrics, advances the model's availability for whole-model bands and logs long work.
-  Result<BandPtr> band(const Model& model, const ModelSource& source, int b);
+  // if needed, as `step` of a plan says (nullptr: planned alone): call from a computation thread
+  // only. Counts computations and their time in the metrics, advances the model's availability
+  // for whole-model bands and logs long work with the cost model's estimate.
+  Result<BandPtr> band(const Model& model, const ModelSource& source, int b, const PlanStep* step = nullptr);
+
+  // Queues the background precomputation of bands 0..precompute_bands of `model` (none when
+  // that option is -1). It plans once, then computes one step per background job (a band, or a
+  // fill's first band), stopping when the model is replaced or removed or the server drains.
+  void precompute(ModelPtr model);
 
   // True when `authorization` is "Bearer <one of the tokens>" (constant-time comparison).
   bool authorized(std::string_view authorization) const;
@@ -92,6 +99,9 @@ class Service {
  private:
   CacheOptions cache_options(CacheOptions cache);
   void on_compute(int band) const;
+  struct Precomputation;
+  void precompute_step(std::shared_ptr<Precomputation> work);
+  void log_plan(const Model& model, const ModelSource& source, int from, int to, const BandPlan& plan) const;
 
   ServiceOptions options_;
   LogSink log_;

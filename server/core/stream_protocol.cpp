@@ -18,6 +18,9 @@ struct StreamWork {
   BandEncoding encoding = kDefaultBandEncoding;
   std::atomic<bool> cancelled{false};
   std::optional<ResolvedSource> resolved;
+  // The plan of the bands still to come (Service::plan), made by the first job and again when
+  // the stream's range grows past it (UpdateStreamRange).
+  std::optional<BandPlan> plan;
 };
 
 std::optional<Result<BandReady>> BandJob::run() const {
@@ -27,7 +30,12 @@ std::optional<Result<BandReady>> BandJob::run() const {
     if (!resolved) return Result<BandReady>(resolved.error());
     work->resolved.emplace(std::move(*resolved));
   }
-  auto values = service->band(*work->model, work->resolved->source, band);
+  if (!work->plan || !work->plan->step_for(band) || !work->plan->step_for(last_band)) {
+    auto plan = service->plan(*work->model, work->resolved->source, band, std::max(band, last_band));
+    if (!plan) return Result<BandReady>(plan.error());
+    work->plan.emplace(std::move(*plan));
+  }
+  auto values = service->band(*work->model, work->resolved->source, band, work->plan->step_for(band));
   if (!values) return Result<BandReady>(values.error());
   // Encoding and serializing here keeps the network threads to moving bytes.
   v1::ServerMessage message;
@@ -237,7 +245,7 @@ void StreamProtocol::schedule(std::uint32_t id, StreamActions& out) {
     out.emplace_back(stream_action::ArmTimer{StreamRef{id, stream.serial}, stream.next_send});
     return;
   }
-  out.emplace_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.work, &service_}});
+  out.emplace_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.last_band, stream.work, &service_}});
 }
 
 StreamActions StreamProtocol::timer_fired(StreamRef ref) {

@@ -66,6 +66,7 @@ struct StreamWork;  // what a stream's jobs share with the protocol (stream_prot
 struct BandJob {
   StreamRef stream;
   int band = 0;
+  int last_band = 0;  // the stream's last band when the job was submitted: what its plan covers
   std::shared_ptr<StreamWork> work;
   Service* service = nullptr;
   // On a computation thread; nullopt when the stream ended before the job started (nothing to

@@ -104,7 +104,9 @@ class ServerProcess : public chihat::test::ChildProcess {
     std::vector<std::string> args = {"--models",   models.string(), "--cache-dir",        cache.string(),
                                      "--port",     "0",             "--log-level",        "warn",
                                      "--workers",  "2",             "--max-band",         std::to_string(kMaxBand),
-                                     "--rate-limit", "0",           "--shutdown-timeout", "2"};
+                                     "--rate-limit", "0",           "--shutdown-timeout", "2",
+                                     // The scenarios count the band files the streams write.
+                                     "--precompute-bands", "-1"};
     args.insert(args.end(), extra.begin(), extra.end());
     return args;
   }
@@ -124,7 +126,7 @@ struct Expected {
 
 void library_values(const fs::path& models, Expected& e) {
   CacheOptions options;
-  options.spectrum_tolerance = 0;
+  options.planner.spectrum_tolerance = 0;
   CoefficientCache cache(options);
   auto load = load_model_directory(models, MeshLimits{}, cache, kMaxBand);
   EXPECT_EQ(load.models.size(), kModels.size());

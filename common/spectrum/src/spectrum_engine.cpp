@@ -40,13 +40,6 @@ double SpectrumEngine::estimated_exact_seconds(std::size_t triangles, std::size_
   return static_cast<double>(triangles) * static_cast<double>(coefficients) * kExactNsPerPair * 1e-9 / t;
 }
 
-double SpectrumEngine::estimated_frame_seconds(std::size_t triangles, std::size_t pairs_per_triangle, int threads) {
-  const int t = threads > 0 ? threads : std::max(1, tbb::this_task_arena::max_concurrency());
-  const double n = static_cast<double>(triangles);
-  // The construction (blocks, sorted) runs on one thread.
-  return 1e-9 * (n * static_cast<double>(pairs_per_triangle) * kFrameNsPerPair / t + n * kFrameBuildNsPerTriangle);
-}
-
 double SpectrumEngine::estimated_seconds(const TriangleMesh& mesh, const ModelFrame& frame, int K, int threads) const {
   // The same parameter choices as coefficients(), from size statistics only: mean ℓ1 edge length
   // in cells gives the typical rule and split; spreading, FFT and per-point costs are added.

@@ -90,149 +90,58 @@ void CoefficientCache::State::memory_put_locked(const std::string& id, BandPtr v
   }
 }
 
-Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, const ModelKey& key, int band,
-                                                 TransformSlot& slot) {
-  if (!slot.validated) {
-    if (!source.mesh) return make_error(ErrorCode::kInvalidArgument, "coefficient cache: model source has no mesh");
-    const TriangleMesh& mesh = *source.mesh;
-    // Checked here so that bad input is a Result, not an out-of-range access: the triangles used.
-    const std::size_t count = source.triangles ? source.triangles->size() : mesh.triangles.size();
-    for (std::size_t i = 0; i < count; ++i) {
-      const std::size_t t = source.triangles ? (*source.triangles)[i] : i;
-      if (t >= mesh.triangles.size()) {
-        return make_error(ErrorCode::kInvalidArgument,
-                          "coefficient cache: selected triangle " + std::to_string(t) + " out of range");
-      }
-      for (std::uint32_t v : mesh.triangles[t]) {
-        if (v >= mesh.vertices.size()) {
-          return make_error(ErrorCode::kInvalidMesh, "coefficient cache: triangle " + std::to_string(t) +
-                                                         " has a vertex index out of range");
-        }
-      }
-    }
-    slot.validated = true;
-  }
-  if (options.on_compute) options.on_compute(key, band);
-  if (source.triangles && !slot.derivation_decided) plan_derivation(source, key, key.text(), slot);
-  if (slot.derivation) {
-    if (BandPtr derived = derive(source, band, slot)) return derived;
-  }
-  if (!source.triangles && !slot.spectrum_decided) consider_spectrum(source, key, band, slot);
-  const bool from_grid = slot.grid && band <= slot.grid->K;
-  if (!from_grid && (!slot.frame_engine || slot.frame_engine->max_band() < band)) {
-    if (source.triangles && !slot.selection_surface) {
-      // The selection closed by cone triangles from the frame centre: the same fan, and a closed
-      // surface, so the vectorised frame engine computes it (2–3 ns per triangle·coefficient
-      // instead of the scalar fan's ~300; docs/exact-engine.md §8).
-      slot.selection_surface.emplace(close_selection(*source.mesh, *source.triangles, source.frame.centre()));
-    }
-    // Built only when needed: its phase tables cost O(V·max_band), wasted when a spectrum serves.
-    slot.frame_engine.emplace(source.triangles ? *slot.selection_surface : *source.mesh, source.frame,
-                              std::max(slot.max_band, band));
-  }
-  const std::vector<Wavenumber> ks = band_wavenumbers(band);
-  auto values = std::make_shared<BandValues>();
-  values->band = band;
-  if (from_grid) {
-    values->values.reserve(ks.size());
-    for (const Wavenumber& k : ks) values->values.push_back(slot.grid->at(k));
-  } else {
-    values->values = slot.frame_engine->coefficients(ks, options.eval);
-  }
-  {
+BandStoreView CoefficientCache::State::store_view() {
+  BandStoreView made;
+  made.contains = [this](const ModelKey& key, int b) {
+    const std::string text = key.text();
+    const std::string id = text + '#' + std::to_string(b);
     std::lock_guard lock(mutex);
-    ++stats.computed_bands;
-    stats.computed_coefficients += ks.size();
-  }
-  return BandPtr(std::move(values));
-}
-
-const SpectrumEngine& CoefficientCache::State::spectrum_engine() {
-  std::call_once(spectrum_once, [this] {
-    SpectrumOptions o;
-    o.tolerance = options.spectrum_tolerance;
-    o.threads = options.eval.threads;
-    o.fft_effort = options.spectrum_measure_fft ? nufft::FftEffort::kMeasure : nufft::FftEffort::kEstimate;
-    // Fills are rare and a server should not hold a 0.5 GB grid between them.
-    o.keep_fine_grids = false;
-    // Planning a K = 64 grid with FFTW_MEASURE takes seconds; wisdom next to the bands makes
-    // that a one-time cost per machine rather than per process.
-    if (disk_enabled && options.spectrum_measure_fft) o.fftw_wisdom_file = (directory / ".fftw-wisdom").string();
-    spectrum.emplace(std::move(o));
-  });
-  return *spectrum;
-}
-
-void CoefficientCache::State::consider_spectrum(const ModelSource& source, const ModelKey& key, int band,
-                                                TransformSlot& slot) {
-  slot.spectrum_decided = true;
-  if (!(options.spectrum_tolerance > 0) || options.spectrum_max_band < 1) return;
-  const int cap = std::min(options.spectrum_max_band, SpectrumEngine::kMaxBand);
-  const int K = std::min(cap, slot.single ? lookahead_band(band) : slot.max_band);
-  if (K < band) return;
-  // What the exact engine would do: band alone for an isolated band(), band..K for bands() or a
-  // walk (bands above K are computed exactly either way).
-  std::size_t pairs_per_triangle = 0;
-  for (int b = band; b <= (slot.single && !slot.walk ? band : K); ++b) pairs_per_triangle += band_size(b);
-  const TriangleMesh& mesh = *source.mesh;
-  const double exact =
-      SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), pairs_per_triangle, options.eval.threads);
-  // Cheap triage before the O(T) estimate: the spectrum costs at least its FFT.
-  if (exact < SpectrumEngine::kMinSpectrumSeconds) return;
-  const SpectrumEngine& engine = spectrum_engine();
-  const double full = engine.estimated_seconds(mesh, source.frame, K, options.eval.threads);
-  if (!(full * SpectrumEngine::kFillMargin < exact)) return;
-  if (slot.single && slot.walk) {
-    // A streaming client sees band b only after the whole fill: allow at most walk_latency times
-    // band b's own exact time, so low bands stay quick and only expensive bands trigger fills.
-    const double alone =
-        SpectrumEngine::estimated_frame_seconds(mesh.triangles.size(), band_size(band), options.eval.threads);
-    if (!(full * SpectrumEngine::kFillMargin < options.spectrum_walk_latency * alone)) return;
-  }
-  auto grid = engine.coefficients(mesh, source.frame, K);
-  if (!grid) {
-    // Out of memory for the fine grid, say: the exact engine still answers.
-    report("coefficient cache: full-spectrum fill of K = " + std::to_string(K) + " failed (" + grid.error().message +
-           "); computing bands exactly");
-    return;
-  }
-  slot.grid.emplace(std::move(*grid));
-  {
-    std::lock_guard lock(mutex);
-    ++stats.spectrum_fills;
-  }
-  if (slot.single) prefetch(key, band, *slot.grid);
-}
-
-void CoefficientCache::State::prefetch(const ModelKey& key, int asked, const CoefficientGrid& grid) {
-  const std::string key_text = key.text();
-  const std::string digest = sha1_hex(key_text);
-  for (int b = 0; b <= grid.K; ++b) {
-    if (b == asked) continue;
-    const std::string id = key_text + '#' + std::to_string(b);
+    return memory.count(id) != 0 || (disk_enabled && disk.count(file_name(sha1_hex(text), b)) != 0);
+  };
+  made.find = [this](const ModelKey& key, int b) -> BandPtr {
+    const std::string text = key.text();
+    const std::string id = text + '#' + std::to_string(b);
+    {
+      std::lock_guard lock(mutex);
+      if (BandPtr hit = memory_get_locked(id)) return hit;
+    }
+    if (!disk_enabled) return nullptr;
+    BandPtr loaded = disk_load(key, text, sha1_hex(text), b);
+    if (loaded) {
+      std::lock_guard lock(mutex);
+      memory_put_locked(id, loaded);
+    }
+    return loaded;
+  };
+  made.put = [this](const ModelKey& key, BandPtr values) {
+    const std::string text = key.text();
+    const std::string digest = sha1_hex(text);
     bool on_disk = false;
     {
       std::lock_guard lock(mutex);
-      if (memory.count(id)) continue;
-      on_disk = disk.count(file_name(digest, b)) != 0;
+      memory_put_locked(text + '#' + std::to_string(values->band), values);
+      on_disk = disk.count(file_name(digest, values->band)) != 0;
     }
-    auto values = std::make_shared<BandValues>();
-    values->band = b;
-    const std::vector<Wavenumber> ks = band_wavenumbers(b);
-    values->values.reserve(ks.size());
-    for (const Wavenumber& k : ks) values->values.push_back(grid.at(k));
-    {
-      std::lock_guard lock(mutex);
-      memory_put_locked(id, values);
-      ++stats.prefetched_bands;
-    }
-    if (disk_enabled && !on_disk) disk_store(key, key_text, digest, *values);
+    if (disk_enabled && !on_disk) disk_store(key, text, digest, *values);
+  };
+  return made;
+}
+
+Result<BandPtr> CoefficientCache::State::compute(const ModelSource& source, const ModelKey& key, int band,
+                                                 const PlanStep* step) {
+  if (options.on_compute) options.on_compute(key, band);
+  auto values = planner->compute(source, key, band, step, view);
+  if (values) {
+    std::lock_guard lock(mutex);
+    ++stats.computed_bands;
+    stats.computed_coefficients += (*values)->values.size();
   }
+  return values;
 }
 
 Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const ModelKey& key,
                                              const std::string& key_text, const std::string& digest, int band,
-                                             TransformSlot& slot, BandOrigin* origin) {
+                                             const PlanStep* step, BandOrigin* origin) {
   const std::string id = key_text + '#' + std::to_string(band);
   std::shared_ptr<Flight> flight;
   bool leader = false;
@@ -264,7 +173,7 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
       how = BandOrigin::kDisk;
       result.emplace(std::move(loaded));
     } else {
-      result.emplace(compute(source, key, band, slot));
+      result.emplace(compute(source, key, band, step));
     }
   } catch (...) {
     // Waiters must not hang on a leader that failed by exception (out of memory).
@@ -299,31 +208,44 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
   return std::move(*result);
 }
 
-CoefficientCache::CoefficientCache(CacheOptions options) : state_(std::make_unique<State>(std::move(options))) {
+namespace {
+
+PlannerOptions planner_options(const CacheOptions& options) {
+  PlannerOptions o = options.planner;
+  if (!o.diagnostics) o.diagnostics = options.diagnostics;
+  // Planning a K = 64 grid with FFTW_MEASURE takes seconds; wisdom next to the bands makes that a
+  // one-time cost per machine rather than per process.
+  if (o.spectrum_measure_fft && o.fftw_wisdom_file.empty() && !options.disk_directory.empty()) {
+    o.fftw_wisdom_file = (options.disk_directory / ".fftw-wisdom").string();
+  }
+  return o;
+}
+
+}  // namespace
+
+CoefficientCache::CoefficientCache(CacheOptions options, std::shared_ptr<BandPlanner> planner)
+    : state_(std::make_unique<State>(std::move(options))) {
+  state_->planner = planner ? std::move(planner) : std::make_shared<BandPlanner>(planner_options(state_->options));
+  state_->view = state_->store_view();
   state_->open_directory();
 }
 
 CoefficientCache::~CoefficientCache() = default;
 
-Result<BandPtr> CoefficientCache::band(const ModelSource& source, int b, BandOrigin* origin) {
+BandPlanner& CoefficientCache::planner() { return *state_->planner; }
+
+Result<BandPlan> CoefficientCache::plan(const ModelSource& source, int from, int to) {
+  return state_->planner->plan(source, model_key(source), from, to, state_->view);
+}
+
+Result<BandPtr> CoefficientCache::band(const ModelSource& source, int b, BandOrigin* origin, const PlanStep* step) {
   if (b < 0 || b > kMaxSupportedBand) {
     return make_error(ErrorCode::kInvalidArgument, "coefficient cache: band " + std::to_string(b) +
                                                        " outside 0.." + std::to_string(kMaxSupportedBand));
   }
   const ModelKey key = model_key(source);
   const std::string text = key.text();
-  TransformSlot slot;
-  slot.max_band = b;
-  slot.single = true;
-  {
-    std::lock_guard lock(state_->mutex);
-    // Bounded: forgetting a walk only costs one band computed the exact way.
-    if (state_->last_single.size() > 4096) state_->last_single.clear();
-    auto [it, inserted] = state_->last_single.try_emplace(text, b);
-    slot.walk = !inserted && it->second == b - 1;
-    it->second = b;
-  }
-  return state_->get(source, key, text, sha1_hex(text), b, slot, origin);
+  return state_->get(source, key, text, sha1_hex(text), b, step, origin);
 }
 
 Result<std::vector<BandPtr>> CoefficientCache::bands(const ModelSource& source, int from, int to,
@@ -336,13 +258,14 @@ Result<std::vector<BandPtr>> CoefficientCache::bands(const ModelSource& source, 
   const ModelKey key = model_key(source);
   const std::string text = key.text();
   const std::string digest = sha1_hex(text);
-  TransformSlot slot;  // built on the first miss, shared by the rest of the range
-  slot.max_band = to;
+  // Planned once for the range (fills where they pay), then each band as its step says.
+  auto plan = state_->planner->plan(source, key, from, to, state_->view);
+  if (!plan) return plan.error();
   std::vector<BandPtr> out;
   out.reserve(static_cast<std::size_t>(to - from + 1));
   for (int b = from; b <= to; ++b) {
     BandOrigin origin = BandOrigin::kComputed;
-    auto r = state_->get(source, key, text, digest, b, slot, &origin);
+    auto r = state_->get(source, key, text, digest, b, plan->step_for(b), &origin);
     if (!r) return r.error();
     out.push_back(std::move(r.value()));
     if (progress) progress(b, origin);
@@ -393,6 +316,7 @@ void CoefficientCache::clear_memory() {
 }
 
 CacheStats CoefficientCache::stats() const {
+  const PlannerStats planned = state_->planner->stats();
   std::lock_guard lock(state_->mutex);
   CacheStats s = state_->stats;
   s.memory_entries = state_->memory.size();
@@ -400,6 +324,9 @@ CacheStats CoefficientCache::stats() const {
   s.disk_files = state_->disk.size();
   s.disk_bytes = state_->disk_bytes;
   s.disk_enabled = state_->disk_enabled;
+  s.spectrum_fills = planned.spectrum_fills;
+  s.prefetched_bands = planned.prefetched_bands;
+  s.derived_bands = planned.derived_bands;
   return s;
 }
 

@@ -533,45 +533,51 @@ double max_error_vs_exact(const ModelSource& s, const std::vector<BandPtr>& got,
   return worst;
 }
 
-// Filling many bands of a whole model goes through one SpectrumEngine run (the cost model of
-// consider_spectrum picks it, by a margin of ~3x here), within the tolerance of the exact engine,
-// on two meshes.
-TEST(CoefficientCache, ManyBandsOfAWholeModelComeFromOneFullSpectrum) {
-  // Bands 0..32 of spot-6k: ~1 s band by band on the exact engine, ~0.3 s as one fill (knight-1k's
-  // 0..32 is quicker exact, 0.19 s: CoefficientCache.FewBandsStayExact-like, see below).
-  for (const auto& [name, top] : {std::pair{"spot-6k.ply", 32}}) {
-    SCOPED_TRACE(name);
-    const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh(name)));
-    CacheOptions options;
-    int computed = 0;
-    options.on_compute = [&](const ModelKey&, int) { ++computed; };
-    CoefficientCache cache(options);
-    std::vector<int> order;
-    auto r = cache.bands(s, 0, top, [&](int b, BandOrigin origin) {
-      order.push_back(b);
-      EXPECT_EQ(origin, BandOrigin::kComputed);
-    });
-    ASSERT_TRUE(r) << r.error().message;
-    const CacheStats st = cache.stats();
-    EXPECT_EQ(st.spectrum_fills, 1u);
-    EXPECT_EQ(st.computed_bands, static_cast<std::uint64_t>(top + 1));
-    EXPECT_EQ(computed, top + 1) << "on_compute still sees every band";
-    ASSERT_EQ(order.size(), static_cast<std::size_t>(top + 1));
-    for (int b = 0; b <= top; ++b) EXPECT_EQ(order[static_cast<std::size_t>(b)], b);
-    const double err = max_error_vs_exact(s, *r, {0, 1, 2, 3, top / 2, top});
-    EXPECT_LE(err, options.spectrum_tolerance);
-    std::printf("[ %s ] bands 0..%d via the full spectrum: max |c - c_exact| = %.2e V/L^3\n", name, top, err);
-    // Off by option: the same range is exact (and agrees with the spectrum's values).
-    CacheOptions exact_only;
-    exact_only.spectrum_tolerance = 0;
-    CoefficientCache plain(exact_only);
-    auto e = plain.bands(s, top - 1, top);
-    ASSERT_TRUE(e);
-    EXPECT_EQ(plain.stats().spectrum_fills, 0u);
-    for (std::size_t i = 0; i < (*e)[1]->values.size(); ++i) {
-      EXPECT_NEAR(std::abs((*e)[1]->values[i] - (*r)[static_cast<std::size_t>(top)]->values[i]), 0.0,
-                  options.spectrum_tolerance * (*r)[0]->values[0].real());
-    }
+// Filling many bands of a whole model goes through the planner's spectrum fills (band_planner.hpp)
+// where they pay, within the tolerance of the exact engine, every band still reported in order.
+TEST(CoefficientCache, ManyBandsOfAWholeModelComeFromFullSpectrumFills) {
+  // Bands 0..32 of spot-6k: ~1 s band by band on the exact engine, ~0.3 s as one fill.
+  const int top = 32;
+  const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("spot-6k.ply")));
+  CacheOptions options;
+  int computed = 0;
+  options.on_compute = [&](const ModelKey&, int) { ++computed; };
+  CoefficientCache cache(options);
+  auto plan = cache.plan(s, 0, top);
+  ASSERT_TRUE(plan) << plan.error().message;
+  std::size_t fills = 0;
+  for (const PlanStep& step : plan->steps) fills += step.engine == PlanEngine::kSpectrum;
+  ASSERT_GE(fills, 1u) << plan->describe();
+  std::vector<int> order;
+  auto r = cache.bands(s, 0, top, [&](int b, BandOrigin origin) {
+    order.push_back(b);
+    // A fill's other bands are stored by it: memory hits after its first band.
+    const PlanStep* step = plan->step_for(b);
+    ASSERT_NE(step, nullptr);
+    EXPECT_EQ(origin, step->engine == PlanEngine::kSpectrum && b != step->first ? BandOrigin::kMemory
+                                                                                   : BandOrigin::kComputed)
+        << b;
+  });
+  ASSERT_TRUE(r) << r.error().message;
+  const CacheStats st = cache.stats();
+  EXPECT_EQ(st.spectrum_fills, fills);
+  EXPECT_EQ(static_cast<std::uint64_t>(computed), st.computed_bands);
+  ASSERT_EQ(order.size(), static_cast<std::size_t>(top + 1));
+  for (int b = 0; b <= top; ++b) EXPECT_EQ(order[static_cast<std::size_t>(b)], b);
+  const double err = max_error_vs_exact(s, *r, {0, 1, 2, 3, top / 2, top});
+  EXPECT_LE(err, options.planner.spectrum_tolerance);
+  std::printf("[ spot-6k ] bands 0..%d planned %s: max |c - c_exact| = %.2e V/L^3\n", top, plan->describe().c_str(),
+              err);
+  // Off by option: the same range is exact (and agrees with the spectrum's values).
+  CacheOptions exact_only;
+  exact_only.planner.spectrum_tolerance = 0;
+  CoefficientCache plain(exact_only);
+  auto e = plain.bands(s, top - 1, top);
+  ASSERT_TRUE(e);
+  EXPECT_EQ(plain.stats().spectrum_fills, 0u);
+  for (std::size_t i = 0; i < (*e)[1]->values.size(); ++i) {
+    EXPECT_NEAR(std::abs((*e)[1]->values[i] - (*r)[static_cast<std::size_t>(top)]->values[i]), 0.0,
+                options.planner.spectrum_tolerance * (*r)[0]->values[0].real());
   }
 }
 
@@ -586,22 +592,28 @@ TEST(CoefficientCache, FewBandsStayExact) {
   EXPECT_EQ((*r)[6]->values, exact.coefficients(band_wavenumbers(6)));
 }
 
-// A client asking band after band (the server's streams) is seen as a walk: once the rest of a
-// lookahead block costs more exactly than one spectrum, the block is filled at once and the
-// following bands are memory hits (and on disk).
-TEST(CoefficientCache, BandByBandWalkPrefetchesFromTheFullSpectrum) {
+// A stream asks band after band with the steps of its plan: a fill's step stores every band <= K
+// (in memory and on disk), so the following bands are memory hits; values within the tolerance.
+TEST(CoefficientCache, PlannedBandByBandStreamStoresAFillsBands) {
   TempDir dir;
   const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("spot-6k.ply")));
   CacheOptions options;
   options.disk_directory = dir.path();
-  // Latency is not weighed here (the default, 4, keeps a small mesh's walk exact: checked below).
-  options.spectrum_walk_latency = 1e9;
+  // Latency is not weighed here: the first band that a fill pays for starts one.
+  options.planner.fill_latency = 1e9;
   CoefficientCache cache(options);
+  auto plan = cache.plan(s, 0, 32);
+  ASSERT_TRUE(plan) << plan.error().message;
+  const PlanStep* fill = nullptr;
+  for (const PlanStep& step : plan->steps) {
+    if (step.engine == PlanEngine::kSpectrum) fill = &step;
+  }
+  ASSERT_NE(fill, nullptr) << plan->describe();
   std::vector<BandPtr> got;
   std::vector<BandOrigin> origins;
-  for (int b = 0; b <= 20; ++b) {
+  for (int b = 0; b <= 32; ++b) {
     BandOrigin origin = BandOrigin::kComputed;
-    auto r = cache.band(s, b, &origin);
+    auto r = cache.band(s, b, &origin, plan->step_for(b));
     ASSERT_TRUE(r) << r.error().message;
     got.push_back(*r);
     origins.push_back(origin);
@@ -610,25 +622,13 @@ TEST(CoefficientCache, BandByBandWalkPrefetchesFromTheFullSpectrum) {
   EXPECT_GE(st.spectrum_fills, 1u);
   EXPECT_GT(st.prefetched_bands, 0u);
   EXPECT_EQ(origins.back(), BandOrigin::kMemory);
-  EXPECT_TRUE(std::filesystem::exists(band_file(dir.path(), s, 32)));
-  EXPECT_EQ(st.computed_bands + st.memory_hits, 21u);
-  EXPECT_LE(max_error_vs_exact(s, got, {0, 5, 17, 20}), options.spectrum_tolerance);
-  // The prefetched bands beyond the walk are the spectrum's too.
-  BandPtr far = cache.find(model_key(s), 32);
-  ASSERT_NE(far, nullptr);
-  std::vector<BandPtr> with_far(33);
-  with_far[32] = far;
-  EXPECT_LE(max_error_vs_exact(s, with_far, {32}), options.spectrum_tolerance);
-  // An isolated request (no walk) of a band is weighed alone: stays exact on this small mesh.
+  EXPECT_TRUE(std::filesystem::exists(band_file(dir.path(), s, fill->K)));
+  EXPECT_EQ(st.computed_bands + st.memory_hits, 33u);
+  EXPECT_LE(max_error_vs_exact(s, got, {0, 5, 17, 20, 32}), options.planner.spectrum_tolerance);
+  // A band asked alone (no plan) is planned alone: band 20 by itself does not pay for a fill.
   CoefficientCache fresh(CacheOptions{});
   ASSERT_TRUE(fresh.band(s, 20));
   EXPECT_EQ(fresh.stats().spectrum_fills, 0u);
-  // With the default latency bound a walk over this small mesh's bands stays exact: a fill
-  // would hold band b back for many times its own cost.
-  CoefficientCache streaming(CacheOptions{});
-  for (int b = 0; b <= 20; ++b) ASSERT_TRUE(streaming.band(s, b));
-  EXPECT_EQ(streaming.stats().spectrum_fills, 0u);
-  EXPECT_EQ(streaming.stats().computed_bands, 21u);
 }
 
 TEST(CoefficientCache, UnusableDirectoryDisablesTheDiskTier) {

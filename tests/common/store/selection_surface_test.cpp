@@ -147,7 +147,7 @@ TEST(CloseSelection, NearbySelectionsAreDerivedFromRecentOnes) {
     EXPECT_LT(change, 0.3) << fraction;
     auto bands = cache.bands(next, 0, 6);
     ASSERT_TRUE(bands.ok());
-    derived += 7;
+    derived += 6;  // bands 1..6; band 0 is the volume, O(T) without any engine
     EXPECT_EQ(cache.stats().derived_bands, derived) << fraction;
     const ExactTransform fan(*mesh, *next.triangles, frame.centre());
     for (int b = 0; b <= 6; ++b) {

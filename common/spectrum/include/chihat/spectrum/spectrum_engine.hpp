@@ -121,33 +121,20 @@ class SpectrumEngine {
   Result<CoefficientGrid> coefficients(const TriangleMesh& mesh, const ModelFrame& frame, int K,
                                        SpectrumStats* stats = nullptr) const;
 
-  // Cost model from constants measured on the 2-core development VM (docs/PERFORMANCE.md),
-  // for choosing between this engine and the exact one.
+  // Cost model from constants measured on the 2-core development VM (docs/PERFORMANCE.md), for
+  // its own low band's choice and the band planner's (which scales it by a calibration).
   // Exact engine: ~T·coefficients pairs at kExactNsPerPair / threads (canonical ±k halves).
   static double estimated_exact_seconds(std::size_t triangles, std::size_t coefficients, int threads);
   // This engine for K, from the mesh's size statistics (an O(T) pass, no allocation of grids).
   double estimated_seconds(const TriangleMesh& mesh, const ModelFrame& frame, int K, int threads) const;
-  // The exact frame engine (exact_frame_engine.hpp) on `pairs_per_triangle` canonical wavenumbers,
-  // its construction included: what the coefficient cache weighs a fill against.
-  static double estimated_frame_seconds(std::size_t triangles, std::size_t pairs_per_triangle, int threads);
   // True when the full spectrum (all (2K+1)³) is cheaper than `coefficients` exact evaluations.
   bool prefer_spectrum(const TriangleMesh& mesh, const ModelFrame& frame, int K, std::size_t coefficients,
                        int threads) const;
 
   // Measured constants of the cost model (ns, one thread of the development VM, docs/PERFORMANCE.md).
   static constexpr double kExactNsPerPair = 250;
-  // ExactFrameEngine, one thread, per pair. Measured 2.0-2.8 since its last speed-ups (fills of
-  // bob-11k 0..32 run 1.4x under this estimate), but kept: the spectrum estimate is as far over
-  // for large meshes at low K (armadillo-86k K = 16: 1.33 s estimated, 0.69 s real), and lowering
-  // this one alone would send those fills to the slower exact path. Recalibrate the two together.
-  static constexpr double kFrameNsPerPair = 4.5;
-  static constexpr double kFrameBuildNsPerTriangle = 200;  // its construction
-  static constexpr double kMinSpectrumSeconds = 0.02;    // below this exact work, never a spectrum
-  // Measured on a quiet machine (cache_bench --fill, knight-1k / spot-6k / bob-11k, bands 0..8-32;
-  // docs/PERFORMANCE.md): the frame estimate is within 0.9-1.3x of real fills, the spectrum's
-  // real/estimated time 1.1-1.3x, so a fill is chosen only when estimated_seconds·kFillMargin <
-  // estimated_frame_seconds. (3.5 before the exact engine's rewrite, measured under load.)
-  static constexpr double kFillMargin = 1.3;
+  // (The choice between this engine and the exact frame engine for bands of a model is the band
+  // planner's, chihat/store/band_planner.hpp, with its own calibrated cost model.)
   static constexpr double kSpreadNsPerCell = 0.30;    // per point per w³ (three components)
   static constexpr double kFftNsPerCellLog = 0.25;    // per cell per log2(cells), three r2c
   static constexpr double kPointNs = 30;              // per quadrature node besides spreading

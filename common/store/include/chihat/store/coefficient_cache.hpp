@@ -27,31 +27,11 @@
 // the disk budget only over the files it knows of.
 //
 // Complexity: a memory hit is O(key length); a disk hit reads and checksums O(band size) bytes;
-// a miss costs O(T_sel · band_size(b)) in the vectorised ExactFrameEngine (plus its O(V·b) phase
-// tables once per call): a whole model as it is, a selection closed by cone triangles from the
-// frame centre over its boundary edges (close_selection, selection.hpp: the same fan, within a
-// few 1e-15·V/L³ of ExactTransform's). band_size(b) ≈ 2π b².
-//
-// Incremental views (selections only): the last kRecentSelections (16) selections computed are
-// remembered per cache (their triangle lists, shared with their sources). A selection whose
-// symmetric difference with one of the same model is at most half its own size gets each band
-// as that selection's band (from memory or disk) plus the fan of the triangles it adds minus the
-// fan of those it drops — both difference sets closed by cones and run through the frame engine
-// — so a viewer's next view costs its change, not its size; exact to rounding (within a few
-// 1e-15·V/L³ of a direct computation; chains of derivations restart after 32 steps). When the base
-// band is in neither tier the band is computed directly. CacheStats::derived_bands counts them.
-//
-// Full-spectrum fills (whole models only): at the first miss of a call, a measured cost model
-// (SpectrumEngine::estimated_seconds × kFillMargin against estimated_frame_seconds,
-// docs/spectrum-engine.md §9) compares the exact engine on the missing bands with one
-// SpectrumEngine run for all |k|∞ <= K (K = the range's last band for bands(); for band(b) the
-// next of 16, 32, 64 at or above b, the other bands then stored as a prefetch, weighed against
-// band b alone — or against b..K, within spectrum_walk_latency × band b, when the previous
-// band() of the model asked for b − 1, as a streaming client does). When the spectrum is
-// cheaper, the bands are sliced from it and are within spectrum_tolerance·V/L³ of the exact
-// values instead of at rounding level. Progress is then coarse: the first missing band arrives after the whole
-// spectrum (seconds for 100k triangles at K = 64), the rest at once. Selections and edits
-// always use the exact engines.
+// a miss is computed by the BandPlanner (band_planner.hpp: which engine, in what steps, engines
+// kept per model), which the cache calls and stores the results of; it makes no engine decisions
+// of its own. band_size(b) ≈ 2π b². A band() may pass the step of a plan (a stream's): the band
+// is then computed as that step says — a fill stores every band <= K it makes — so that a stream
+// planned once gets exact low bands at once and fills when they pay. bands() plans its range.
 
 #include <complex>
 #include <cstddef>
@@ -65,6 +45,7 @@
 
 #include "chihat/bands/bands.hpp"
 #include "chihat/exact/exact_transform.hpp"
+#include "chihat/store/band_planner.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/base/result.hpp"
@@ -133,21 +114,11 @@ struct CacheOptions {
   // Receives one line per problem met (damaged file, failed write, unusable directory). May be
   // called from any requesting thread, concurrently; must not call back into the cache.
   std::function<void(std::string_view)> diagnostics;
-  EvalOptions eval;  // threads for fourier_coefficients (relative_to_apex is set internally)
   // Called before each band is computed (not for hits); for tests and instrumentation.
   std::function<void(const ModelKey&, int band)> on_compute;
-  // Full-spectrum fills of whole models (see above): max error of their values, relative to
-  // V/L³; 0 turns them off (every value from the exact engine, to rounding).
-  double spectrum_tolerance = 1e-12;
-  // Largest K of a full-spectrum fill; its fine grid takes ~3·(4K)³·8 bytes (K = 64: 0.5 GB).
-  int spectrum_max_band = 64;
-  // FFTW plans of the fills: false, FFTW_ESTIMATE (no planning; the FFT runs a few times slower);
-  // true, FFTW_MEASURE with wisdom kept in disk_directory (seconds of planning once per grid size
-  // and machine, then the fastest FFT). See docs/spectrum-engine.md for the measured trade.
-  bool spectrum_measure_fft = false;
-  // A band(b) of a walk (b − 1 asked before) starts a fill only if the fill is estimated to take
-  // at most this many times band b's own exact computation: the latency of progressive streams.
-  double spectrum_walk_latency = 4;
+  // The planner's options (engines, fills, kept engines) when the cache makes its own planner;
+  // its diagnostics default to the cache's.
+  PlannerOptions planner;
 };
 
 struct CacheStats {
@@ -183,14 +154,20 @@ class CoefficientCache {
   // Never fails: an unusable disk directory is reported through diagnostics and disables the
   // disk tier (stats().disk_enabled). Scans the directory (O(files)), removes stale temporaries
   // and evicts down to the disk budget.
-  explicit CoefficientCache(CacheOptions options);
+  // `planner`: the planner computing misses (shared, e.g. with a server's precomputation);
+  // nullptr: one made from options.planner.
+  explicit CoefficientCache(CacheOptions options, std::shared_ptr<BandPlanner> planner = nullptr);
   ~CoefficientCache();
   CoefficientCache(const CoefficientCache&) = delete;
   CoefficientCache& operator=(const CoefficientCache&) = delete;
 
-  // Band b (0 <= b <= kMaxSupportedBand) of the source, from memory, disk or computed.
-  Result<BandPtr> band(const ModelSource& source, int b, BandOrigin* origin = nullptr);
-  // Bands from..to inclusive; only the missing ones are computed, sharing one ExactTransform.
+  // Band b (0 <= b <= kMaxSupportedBand) of the source, from memory, disk or computed (as `step`
+  // of a plan says when given and covering b, else as a plan of b alone).
+  Result<BandPtr> band(const ModelSource& source, int b, BandOrigin* origin = nullptr, const PlanStep* step = nullptr);
+  // The planner's plan for bands from..to given what this cache holds now.
+  Result<BandPlan> plan(const ModelSource& source, int from, int to);
+  BandPlanner& planner();
+  // Bands from..to inclusive, planned once; only the missing ones are computed.
   Result<std::vector<BandPtr>> bands(const ModelSource& source, int from, int to,
                                      const CacheProgress& progress = {});
   // Stores values obtained elsewhere (an incremental update, mesh_edit.hpp) under `key`, in
