@@ -41,7 +41,7 @@ chihat_bench_program(spectrum_bench SOURCES spectrum_bench.cpp LINK chihat::comm
 
 # End to end on loopback: connect to first level of detail and to band 32 (docs/client.md).
 if(TARGET chihat-server AND TARGET chihat_client_core)
-  chihat_bench_program(stream_bench SOURCES stream_bench.cpp LINK chihat::client_core chihat::test_support)
+  chihat_bench_program(stream_bench SOURCES stream_bench.cpp LINK chihat::client_core chihat::spectrum chihat::test_support)
   target_compile_definitions(stream_bench PRIVATE CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
   add_dependencies(stream_bench chihat-server)
 endif()

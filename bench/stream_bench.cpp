@@ -32,6 +32,9 @@
 #include "bench_cli.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/client/stream_client.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+#include "chihat/spectrum/spectrum_engine.hpp"
 #include "chihat/recon/reconstruct.hpp"
 #include "support/child_process.hpp"
 #include "support/temp_dir.hpp"
@@ -47,15 +50,16 @@ double since(Clock::time_point t0, Clock::time_point t) { return std::chrono::du
 // chihat-server (CHIHAT_SERVER_PATH) over `models` with the cache in `cache`, on 127.0.0.1:0.
 class Server {
  public:
-  Server(std::filesystem::path models, std::filesystem::path cache, int workers)
-      : models_(std::move(models)), cache_(std::move(cache)), workers_(workers) {}
+  Server(std::filesystem::path models, std::filesystem::path cache, int workers, std::vector<std::string> extra = {})
+      : models_(std::move(models)), cache_(std::move(cache)), workers_(workers), extra_(std::move(extra)) {}
   ~Server() { stop(); }
   // The port, or 0 when the server did not start.
   int start() {
-    if (!process_.start(chihat::test::command_line(
-            CHIHAT_SERVER_PATH, {"--models", models_.string(), "--cache-dir", cache_.string(), "--port", "0",
-                                 "--workers", std::to_string(workers_), "--rate-limit", "0", "--max-band", "64",
-                                 "--log-level", "error"}))) {
+    std::vector<std::string> args = {"--models", models_.string(), "--cache-dir", cache_.string(), "--port", "0",
+                                     "--workers", std::to_string(workers_), "--rate-limit", "0", "--max-band", "64",
+                                     "--log-level", "error"};
+    args.insert(args.end(), extra_.begin(), extra_.end());
+    if (!process_.start(chihat::test::command_line(CHIHAT_SERVER_PATH, args))) {
       return 0;
     }
     return process_.wait_listening(std::chrono::seconds(60));
@@ -69,6 +73,7 @@ class Server {
  private:
   std::filesystem::path models_, cache_;
   int workers_;
+  std::vector<std::string> extra_;
   chihat::test::ChildProcess process_;
 };
 
@@ -159,6 +164,119 @@ void print(const char* name, const Row& r, int top) {
   (void)top;
 }
 
+// Seconds from request() until each band 0..top arrived (-1: never), for the --targets table.
+struct Arrivals {
+  std::vector<double> at;
+  std::string error;
+  double until(int b) const { return b < static_cast<int>(at.size()) ? at[static_cast<std::size_t>(b)] : -1; }
+};
+
+Arrivals arrivals(int port, const std::string& model, int top, BandEncoding encoding, const Selection& selection) {
+  Arrivals out;
+  out.at.assign(static_cast<std::size_t>(top + 1), -1.0);
+  std::mutex m;
+  Clock::time_point t0{};
+  ClientOptions options;
+  options.url = *parse_server_url("ws://127.0.0.1:" + std::to_string(port));
+  options.read_timeout = std::chrono::minutes(30);
+  StreamClient client(options, [&](const ClientEvent& e) {
+    if (e.kind != ClientEvent::Kind::kBand) return;
+    std::lock_guard lock(m);
+    if (e.band >= 0 && e.band <= top) out.at[static_cast<std::size_t>(e.band)] = since(t0, Clock::now());
+  });
+  t0 = Clock::now();
+  if (auto gen = client.request({.model_id = model, .bands = {0, top}, .encoding = encoding, .selection = selection,
+                                 .max_bytes_per_second = 0});
+      !gen) {
+    out.error = gen.error().message;
+    return out;
+  }
+  std::uint64_t seen = 0;
+  for (;;) {
+    const StreamSnapshot snap = client.wait_for_update(seen, std::chrono::milliseconds(500));
+    seen = snap.version;
+    if (snap.state == StreamState::kFailed) {
+      out.error = snap.message;
+      break;
+    }
+    if (snap.state == StreamState::kComplete) break;
+  }
+  return out;
+}
+
+// The issue-16 targets on one mesh: the engine's own K = 64 time (in process, as the server's
+// fills run it: FFTW_ESTIMATE, the same threads) beside a cold server's stream of the whole
+// model, of the half below the bounding box's mid-x, of a nearby view (that half widened by 10 %
+// of the box), and of the whole model again from memory.
+int targets(const std::filesystem::path& models, const std::filesystem::path& cache, const std::string& model,
+            const std::filesystem::path& mesh_file, int top, int workers, BandEncoding encoding) {
+  auto loaded = read_mesh(mesh_file);
+  if (!loaded) {
+    std::fprintf(stderr, "stream_bench: %s\n", loaded.error().message.c_str());
+    return 1;
+  }
+  auto solid = make_solid(std::move(*loaded), mesh_file.filename().string());
+  if (!solid) {
+    std::fprintf(stderr, "stream_bench: %s\n", solid.error().message.c_str());
+    return 1;
+  }
+  const BoundingBox box = solid->report.bbox;
+  const auto frame = ModelFrame::around(box);
+  SpectrumOptions so;
+  so.threads = workers;
+  so.fft_effort = nufft::FftEffort::kEstimate;
+  so.keep_fine_grids = false;
+  const SpectrumEngine engine(so);
+  double engine_seconds = 1e30;
+  for (int r = 0; r < 2; ++r) {
+    const auto t = Clock::now();
+    if (!engine.coefficients(solid->mesh, *frame, top)) return 1;
+    engine_seconds = std::min(engine_seconds, since(t, Clock::now()));
+  }
+  const auto half_to = [&](double fraction) {
+    return Selection::box(box.min, {box.min.x + fraction * (box.max.x - box.min.x), box.max.y, box.max.z});
+  };
+  Server server(models, cache, workers, {"--precompute-bands", "-1"});
+  const int port = server.start();
+  if (port == 0) {
+    std::fprintf(stderr, "stream_bench: chihat-server did not start\n");
+    return 1;
+  }
+  const Arrivals whole = arrivals(port, model, top, encoding, Selection::all());
+  const Arrivals half = arrivals(port, model, top, encoding, half_to(0.5));
+  const Arrivals near = arrivals(port, model, 16, encoding, half_to(0.6));
+  Arrivals cached;
+  for (int r = 0; r < 3; ++r) {
+    Arrivals a = arrivals(port, model, top, encoding, Selection::all());
+    if (cached.at.empty() || a.until(top) < cached.until(top)) cached = std::move(a);
+  }
+  for (const Arrivals* a : {&whole, &half, &near, static_cast<const Arrivals*>(&cached)}) {
+    if (!a->error.empty()) {
+      std::fprintf(stderr, "stream_bench: stream failed: %s\n", a->error.c_str());
+      return 1;
+    }
+  }
+  const int mid = std::min(16, top);
+  std::printf("stream_bench --targets: %s, %zu triangles, bands 0..%d, %s, %d server workers, loopback, cold "
+              "server (--precompute-bands -1)\n\n",
+              mesh_file.filename().c_str(), solid->mesh.triangles.size(), top, to_string(encoding), workers);
+  std::printf("| measured | seconds | ratio | target |\n|---|---|---|---|\n");
+  std::printf("| engine: SpectrumEngine K = %d, in process (best of 2) | %.3f | 1 | |\n", top, engine_seconds);
+  std::printf("| whole model, cold: band 8 | %.3f | | <= 0.25 s |\n", whole.until(8));
+  std::printf("| whole model, cold: band %d | %.3f | %.2fx engine | <= 0.4x |\n", mid, whole.until(mid),
+              whole.until(mid) / engine_seconds);
+  std::printf("| whole model, cold: band %d | %.3f | %.2fx engine | <= 1.3x |\n", top, whole.until(top),
+              whole.until(top) / engine_seconds);
+  std::printf("| half model, cold: band 12 | %.3f | %.2fx whole | <= 1.5x |\n", half.until(12),
+              half.until(12) / whole.until(12));
+  std::printf("| half model, cold: band %d | %.3f | %.2fx whole | <= 1.5x |\n", std::min(32, top),
+              half.until(std::min(32, top)), half.until(std::min(32, top)) / whole.until(std::min(32, top)));
+  std::printf("| nearby view (+10 %% of the box), bands 0..16 | %.3f | %.2fx the half's | <= 0.3x |\n", near.until(16),
+              near.until(16) / half.until(16));
+  std::printf("| whole model, cached (memory): bands 0..%d | %.3f | | <= 0.1 s |\n", top, cached.until(top));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -171,6 +289,10 @@ int main(int argc, char** argv) {
   app.add_option("--encoding", encoding_name, "float32, float64 or quantized16")->capture_default_str();
   app.add_option("--server-workers", workers, "chihat-server --workers")->capture_default_str();
   app.add_option("--repeat", repeat, "Runs of each warm row (best of R; at least 1)")->capture_default_str();
+  bool target_table = false;
+  app.add_flag("--targets", target_table,
+               "The stream targets instead: cold whole model, half-model selection, nearby view and cached "
+               "stream beside the engine's own K = B time, measured in the same run");
   if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   repeat = std::max(1, repeat);
   auto encoding = parse_band_encoding(encoding_name);
@@ -189,6 +311,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   const std::string model = mesh.stem().string();
+  if (target_table) return targets(models, cache, model, mesh, top, workers, *encoding);
 
   std::printf("stream_bench: %s, bands 0..%d (%zu coefficients), %s, server with %d workers, loopback; "
               "levels on the default LOD schedule; seconds from request()\n\n",

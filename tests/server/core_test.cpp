@@ -2,7 +2,11 @@
 // a real Service (routing, formats, ETags, errors, uploads and edits).
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cstring>
+#include <future>
+#include <mutex>
+#include <thread>
 #include <fstream>
 #include <sstream>
 
@@ -18,6 +22,7 @@
 #include "chihat/mesh/selection.hpp"
 #include "chihat/wire/codes.hpp"
 #include "core/band_formats.hpp"
+#include "core/compute_pool.hpp"
 #include "core/http_api.hpp"
 #include "core/http_query.hpp"
 #include "core/rate_limiter.hpp"
@@ -608,6 +613,81 @@ TEST_F(CoreTest, TransferAddsTheSourceBandsToTheTarget) {
                "not_found");
   Request get_transfer = make_request(http::verb::get, "/v1/transfer");
   EXPECT_EQ(handle_request(*service_, get_transfer, {"127.0.0.1"}).result(), http::status::method_not_allowed);
+}
+
+}  // namespace
+}  // namespace chihat::server
+
+namespace chihat::server {
+namespace {
+
+// Background jobs run only when no client job waits, one at a time.
+TEST(ComputePool, ClientJobsGoBeforeBackgroundJobs) {
+  ComputePool pool(1);
+  std::promise<void> release;
+  std::shared_future<void> gate = release.get_future().share();
+  std::mutex m;
+  std::vector<std::string> order;
+  auto record = [&](std::string name) {
+    std::lock_guard lock(m);
+    order.push_back(std::move(name));
+  };
+  std::promise<void> started;
+  ASSERT_TRUE(pool.submit([&] {
+    started.set_value();
+    gate.wait();
+    record("first");
+  }));
+  started.get_future().wait();  // the one worker is busy: everything below queues
+  ASSERT_TRUE(pool.submit_background([&] { record("background 1"); }));
+  ASSERT_TRUE(pool.submit_background([&] { record("background 2"); }));
+  ASSERT_TRUE(pool.submit([&] { record("client"); }));
+  EXPECT_EQ(pool.queued(), 1u);
+  EXPECT_EQ(pool.background_queued(), 2u);
+  std::promise<void> done;
+  ASSERT_TRUE(pool.submit_background([&] { done.set_value(); }));
+  release.set_value();
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(20)), std::future_status::ready);
+  std::lock_guard lock(m);
+  EXPECT_EQ(order, (std::vector<std::string>{"first", "client", "background 1", "background 2"}));
+}
+
+// --precompute-bands: every model's bands 0..B are computed in the background, shown by the
+// model's availability and the metrics; a client's request meanwhile is answered.
+TEST(Precompute, ModelsAreFilledInTheBackground) {
+  test::ModelDirectory dir;
+  ServiceOptions options = test::test_options();
+  options.precompute_bands = 6;
+  auto service = test::make_service(dir, options);
+  const auto models = service->catalog().list();
+  ASSERT_FALSE(models.empty());
+  for (const ModelPtr& model : models) service->precompute(model);
+  // A client band while the precomputation runs: computed or found, never refused.
+  auto first = service->band(*models.front(), models.front()->source, 9);
+  ASSERT_TRUE(first) << first.error().message;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  auto all_done = [&] {
+    for (const ModelPtr& model : models) {
+      if (model->availability->available() < 7) return false;
+    }
+    return true;
+  };
+  while (!all_done() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE(all_done());
+  while (service->metrics().precompute_models_pending.load() != 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(service->metrics().precompute_models_pending.load(), 0);
+  EXPECT_EQ(service->metrics().precomputed_bands.load(), 7 * models.size());
+  const std::string text = service->metrics_text();
+  EXPECT_NE(text.find("chihat_precompute_bands_total " + std::to_string(7 * models.size())), std::string::npos)
+      << text;
+  // Off (-1, the library default): nothing is queued.
+  test::ModelDirectory other;
+  auto quiet = test::make_service(other);
+  quiet->precompute(quiet->catalog().list().front());
+  EXPECT_EQ(quiet->metrics().precompute_models_pending.load(), 0);
+  EXPECT_EQ(quiet->pool().background_queued(), 0u);
 }
 
 }  // namespace

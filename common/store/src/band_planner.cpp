@@ -133,6 +133,22 @@ double CostModel::volume_seconds(std::size_t triangles) const {
   return 1e-9 * static_cast<double>(triangles) * volume_ns_per_triangle;
 }
 
+void CostModel::observe(PlanEngine engine, double estimated_seconds, double measured_seconds) {
+  // Tiny computations are dominated by overheads the model does not describe.
+  if (!(estimated_seconds > 1e-3) || !(measured_seconds > 1e-3)) return;
+  const double ratio = std::clamp(measured_seconds / estimated_seconds, 0.25, 4.0);
+  const double step = std::pow(ratio, 0.25);  // a quarter of the way, geometrically
+  if (engine == PlanEngine::kExact || engine == PlanEngine::kDerived) {
+    frame_ns_per_pair *= step;
+    volume_ns_per_triangle *= step;
+  } else if (engine == PlanEngine::kSpectrum) {
+    spectrum_scale *= step;
+  } else {
+    return;
+  }
+  ++observations;
+}
+
 CostModel CostModel::calibrate(const SpectrumEngine& spectrum, int threads) {
   const auto t0 = Clock::now();
   CostModel nominal;
@@ -188,6 +204,11 @@ const SpectrumEngine& BandPlanner::State::spectrum_engine() {
     spectrum.emplace(std::move(o));
   });
   return *spectrum;
+}
+
+void BandPlanner::State::observe(PlanEngine engine, double estimated, double measured) {
+  std::lock_guard lock(mutex);
+  cost.observe(engine, estimated, measured);
 }
 
 int BandPlanner::State::threads() const {
@@ -437,8 +458,10 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
     if (store.contains(key, band)) {
       if (BandPtr stored = store.find(key, band)) return stored;
     }
+    const auto fill_started = Clock::now();
     auto grid = s.spectrum_engine().coefficients(*p->surface, source.frame, step->K);
     if (grid) {
+      s.observe(PlanEngine::kSpectrum, step->seconds, seconds_since(fill_started));
       BandPtr asked;
       std::uint64_t stored_more = 0;
       for (int b = 0; b <= grid->K; ++b) {
@@ -479,7 +502,10 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
   }
   s.charge(*p, (p->surface->triangles.size() + (source.triangles ? p->surface->triangles.size() : 0)) *
                    kPreparedBytesPerTriangle);
+  const auto started = Clock::now();
   auto values = engine->coefficients(ks, eval);
+  s.observe(PlanEngine::kExact, cost_model().exact_band_seconds(p->surface->triangles.size(), band, s.threads()),
+            seconds_since(started));
   std::lock_guard lock(s.mutex);
   ++s.stats.exact_bands;
   return make_band(band, std::move(values));

@@ -83,6 +83,7 @@ struct BandPlanner::State {
 
   const SpectrumEngine& spectrum_engine();
   int threads() const;
+  void observe(PlanEngine engine, double estimated, double measured);  // cost.observe under the lock
   std::shared_ptr<planner_detail::Prepared> prepare(const ModelSource& source, const ModelKey& key,
                                                     const std::string& key_text, Result<bool>& valid);
   void charge(planner_detail::Prepared& p, std::size_t bytes);

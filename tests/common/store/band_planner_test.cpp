@@ -201,6 +201,20 @@ TEST(BandPlanner, CalibrationGivesPositiveConstants) {
   EXPECT_TRUE(planner.cost_model().calibrated);
 }
 
+// Measurements move the model a quarter of the way (geometrically), clamped against outliers;
+// tiny computations are ignored.
+TEST(BandPlanner, ObservationsRecalibrateTheCostModel) {
+  CostModel m;
+  const double nominal = m.frame_ns_per_pair;
+  m.observe(PlanEngine::kExact, 0.1, 0.2);
+  EXPECT_NEAR(m.frame_ns_per_pair, nominal * std::pow(2.0, 0.25), 1e-12);
+  EXPECT_EQ(m.observations, 1u);
+  m.observe(PlanEngine::kSpectrum, 0.1, 1000.0);  // clamped to 4x
+  EXPECT_NEAR(m.spectrum_scale, std::pow(4.0, 0.25), 1e-12);
+  m.observe(PlanEngine::kExact, 1e-5, 1.0);  // below a millisecond: not a measurement of the model
+  EXPECT_EQ(m.observations, 2u);
+}
+
 // Bad input is a Result, not a crash: out-of-range triangle indices and ranges.
 TEST(BandPlanner, BadInputIsAnError) {
   ModelSource s = source_of("knight-1k.ply");

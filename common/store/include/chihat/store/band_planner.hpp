@@ -46,6 +46,15 @@ struct ModelKey;
 struct BandValues;
 using BandPtr = std::shared_ptr<const BandValues>;
 
+enum class PlanEngine {
+  kStored,    // already in the store
+  kVolume,    // band 0: the fan at k = 0
+  kExact,     // ExactFrameEngine, band by band
+  kDerived,   // a nearby selection's stored bands plus the difference's fan
+  kSpectrum,  // one SpectrumEngine fill for every |k|∞ <= K
+};
+const char* plan_engine_name(PlanEngine engine);
+
 // One cost model for every engine, in wall seconds. Its constants are nominal values measured on
 // the 2-core development VM (docs/PERFORMANCE.md) until calibrate() replaces them together from
 // one probe on the running machine, so the ratios that choose between engines stay right.
@@ -56,10 +65,15 @@ struct CostModel {
   double spectrum_scale = 1.0;                // × SpectrumEngine::estimated_seconds (its own stage model)
   bool calibrated = false;
   double calibration_seconds = 0;             // what the probe took
+  std::uint64_t observations = 0;             // computations folded in by observe()
 
   // Band b of a surface of `triangles` on `threads` threads (its set-up excluded).
   double exact_band_seconds(std::size_t triangles, int band, int threads) const;
   double volume_seconds(std::size_t triangles) const;
+  // Folds one measured computation into the model: the exact engine's pairs per second, or the
+  // spectrum's scale, moves a quarter of the way to the measured ratio (clamped to 4x either
+  // way per observation, so one computation slowed by a loaded machine cannot derail plans).
+  void observe(PlanEngine engine, double estimated_seconds, double measured_seconds);
   // Measures both engines on a probe (an icosphere of ~20k triangles: the frame engine on bands
   // 6..8, the spectrum engine at K = 12) and scales the nominal constants to them. ~0.1–0.3 s.
   static CostModel calibrate(const SpectrumEngine& spectrum, int threads);
@@ -82,14 +96,6 @@ struct PlannerOptions {
   std::function<void(std::string_view)> diagnostics;
 };
 
-enum class PlanEngine {
-  kStored,    // already in the store
-  kVolume,    // band 0: the fan at k = 0
-  kExact,     // ExactFrameEngine, band by band
-  kDerived,   // a nearby selection's stored bands plus the difference's fan
-  kSpectrum,  // one SpectrumEngine fill for every |k|∞ <= K
-};
-const char* plan_engine_name(PlanEngine engine);
 
 // Bands first..last through one engine; K is the fill's band limit (kSpectrum only).
 struct PlanStep {
