@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -186,6 +187,40 @@ TEST(BandPlanner, NearbySelectionIsDerivedFromAStoredBase) {
     const auto& d = (*derived)[static_cast<std::size_t>(b)]->values;
     const auto& e = (*direct)[static_cast<std::size_t>(b)]->values;
     for (std::size_t i = 0; i < e.size(); ++i) EXPECT_LE(std::abs(d[i] - e[i]), 1e-12 * c0) << b;
+  }
+}
+
+// A selection's bands from a fill: its closed surface (cone triangles over the boundary) through
+// the spectrum engine, within the tolerance of the fan of its triangles.
+TEST(BandPlanner, SelectionsAreFilledFromTheirClosedSurface) {
+  for (const char* name : {"spot-6k.ply", "plate-holes-1k.ply"}) {
+    SCOPED_TRACE(name);
+    const TriangleMesh whole = test::reference_mesh(name);
+    const BoundingBox box = bounding_box(whole);
+    const ModelSource s = source_of(
+        name, Selection::box(box.min, {0.5 * (box.min.x + box.max.x), box.max.y, box.max.z}));
+    ASSERT_NE(s.triangles, nullptr);
+    CacheOptions options;
+    options.planner.fill_latency = 1e9;
+    options.planner.min_fill_seconds = 0;
+    options.planner.fill_margin = 0;  // any fill "pays": the test is about its values
+    CoefficientCache cache(options);
+    auto plan = cache.plan(s, 0, 24);
+    ASSERT_TRUE(plan);
+    ASSERT_EQ(plan->steps.back().engine, PlanEngine::kSpectrum) << plan->describe();
+    auto bands = cache.bands(s, 0, 24);
+    ASSERT_TRUE(bands) << bands.error().message;
+    EXPECT_GE(cache.stats().spectrum_fills, 1u);
+    const ExactTransform fan(*s.mesh, *s.triangles, s.frame.centre());
+    const double c0 = std::abs(fourier_coefficients(fan, s.frame, band_wavenumbers(0))[0]);
+    double worst = 0;
+    for (int b : {1, 2, 5, 12, 24}) {
+      const auto want = fourier_coefficients(fan, s.frame, band_wavenumbers(b));
+      const auto& got = (*bands)[static_cast<std::size_t>(b)]->values;
+      for (std::size_t i = 0; i < want.size(); ++i) worst = std::max(worst, std::abs(got[i] - want[i]) / c0);
+    }
+    EXPECT_LE(worst, options.planner.spectrum_tolerance);
+    std::printf("[ %s ] half selection, bands 0..24 by fill: max |c - c_fan| = %.2e V_sel/L^3\n", name, worst);
   }
 }
 
