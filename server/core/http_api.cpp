@@ -104,8 +104,57 @@ std::size_t body_limit(const Service& service, const Request& request) {
              : service.limits().max_request_body_bytes;
 }
 
+namespace {
+
+// RFC 9112 §6: the framing of a request's body, checked before anything reads it. A request whose
+// length cannot be determined reliably must get 400 and a closed connection (the caller closes
+// every refusal): what follows it could be taken as a second request (request smuggling behind a
+// proxy that frames it differently). Transfer-Encoding is a list over every field line.
+std::optional<Response> check_framing(Service& service, const Request& request) {
+  std::vector<std::string> codings;
+  for (const auto& field : request) {
+    if (field.name() != http::field::transfer_encoding) continue;
+    const std::string_view value = field.value();
+    std::size_t start = 0;
+    while (start <= value.size()) {
+      std::size_t end = value.find(',', start);
+      if (end == std::string_view::npos) end = value.size();
+      std::string_view item = value.substr(start, end - start);
+      while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.remove_prefix(1);
+      while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.remove_suffix(1);
+      std::string lower(item);
+      for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      codings.push_back(std::move(lower));
+      start = end + 1;
+    }
+  }
+  if (codings.empty()) return std::nullopt;
+  auto bad = [&](http::status status, std::string message) {
+    return error_response(service, request, status,
+                          status == http::status::not_implemented ? error_code::kNotImplemented : error_code::kBadRequest,
+                          std::move(message));
+  };
+  if (request.version() < 11) return bad(http::status::bad_request, "Transfer-Encoding in an HTTP/1.0 request");
+  if (request.find(http::field::content_length) != request.end()) {
+    return bad(http::status::bad_request, "both Transfer-Encoding and Content-Length: the body's length is ambiguous");
+  }
+  if (codings.back() != "chunked") {
+    return bad(http::status::bad_request, "Transfer-Encoding must end with chunked (RFC 9112 §6.3), got '" +
+                                              codings.back().substr(0, 64) + "'");
+  }
+  for (std::size_t i = 0; i + 1 < codings.size(); ++i) {
+    if (codings[i] == "chunked") return bad(http::status::bad_request, "chunked applied more than once");
+    return bad(http::status::not_implemented,
+               "transfer coding '" + codings[i].substr(0, 64) + "' not supported (only chunked)");
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 std::optional<Response> check_admission(Service& service, const Request& request,
                                         const RequestContext& context) {
+  if (auto refused = check_framing(service, request)) return refused;
   if (!service.rate_limiter().allow(context.client_address)) {
     service.metrics().rate_limited.fetch_add(1);
     Response r = error_response(service, request, http::status::too_many_requests, error_code::kRateLimited,

@@ -55,6 +55,7 @@ inline constexpr const char* kRateLimited = "rate_limited";
 inline constexpr const char* kUnavailable = "unavailable";
 inline constexpr const char* kConflict = "conflict";
 inline constexpr const char* kUpgradeRequired = "upgrade_required";
+inline constexpr const char* kNotImplemented = "not_implemented";
 inline constexpr const char* kInternal = "internal";
 }  // namespace error_code
 

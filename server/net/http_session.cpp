@@ -138,6 +138,15 @@ void HttpSession::on_read_body(beast::error_code ec, std::size_t /*bytes*/) {
     r.keep_alive(false);
     return send(std::move(r));
   }
+  if (ec && ec.category() == http::make_error_code(http::error::bad_chunk).category() &&
+      ec != http::error::partial_message) {
+    // A malformed body (a bad or overflowing chunk size, say) is answered, then the connection
+    // ends: nothing after a framing error can be trusted to start a request.
+    Response r = error_response(context_.service, parser_->get(), http::status::bad_request, error_code::kBadRequest,
+                                "malformed HTTP body: " + ec.message());
+    r.keep_alive(false);
+    return send(std::move(r));
+  }
   if (ec) return fail(ec, "read body", peer_);
   Request request = parser_->release();
   if (beast::websocket::is_upgrade(request)) {

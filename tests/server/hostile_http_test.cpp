@@ -245,6 +245,42 @@ TEST(HostileNetwork, HostileQueriesAndHeadersGetPreciseErrors) {
     EXPECT_NE(reply.find("bytes exceeds the limit of"), std::string::npos) << reply;
     server.after_row(std::string(method) + " announcing a 2 GB body");
   }
+  // Body framing (RFC 9112 §6.3): anything but a final chunked is refused and the connection
+  // closed, so the bytes after it are never parsed as a second request (request smuggling).
+  struct Framing {
+    std::string headers;
+    std::string status;
+    std::string message;
+  };
+  const std::vector<Framing> framings = {
+      {"Transfer-Encoding: chunked, identity\r\n", "400", "must end with chunked"},
+      {"Transfer-Encoding: xyz\r\n", "400", "must end with chunked"},
+      {"Transfer-Encoding: gzip, chunked\r\n", "501", "not supported"},
+      // These two Beast's parser refuses itself, before the header is complete.
+      {"Transfer-Encoding: chunked\r\nTransfer-Encoding: chunked\r\n", "400", "bad Transfer-Encoding"},
+      {"Transfer-Encoding: chunked\r\nContent-Length: 5\r\n", "400", "bad Content-Length"},
+  };
+  for (const Framing& f : framings) {
+    SCOPED_TRACE(f.headers);
+    RawTcp raw(server.port());
+    // A smuggled second request after an empty chunked body: it must not be answered.
+    ASSERT_TRUE(raw.send("POST /healthz HTTP/1.1\r\nHost: x\r\n" + f.headers +
+                         "\r\n0\r\n\r\nGET /v1/models HTTP/1.1\r\nHost: x\r\n\r\n"));
+    const std::string reply = raw.read_all(5s);
+    EXPECT_EQ(reply.rfind("HTTP/1.1 " + f.status, 0), 0u) << reply.substr(0, 300);
+    EXPECT_NE(reply.find(f.message), std::string::npos) << reply;
+    EXPECT_EQ(reply.find("HTTP/1.1", 5), std::string::npos) << "a second response: the smuggled request was read";
+    server.after_row("framing " + f.headers.substr(0, 40));
+  }
+  {
+    RawTcp raw(server.port());
+    ASSERT_TRUE(raw.send("POST /healthz HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n"
+                         "fffffffffffffffffffff\r\n"));
+    const std::string reply = raw.read_all(5s);
+    EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply.substr(0, 300);
+    EXPECT_NE(reply.find("malformed HTTP body"), std::string::npos) << reply;
+    server.after_row("overflowing chunk size");
+  }
   // Bytes that are not UTF-8 in an echoed query parameter, and in an upload's display name:
   // found by fuzz_http (nlohmann::json::dump threw type_error 316, a 500 for that request and, for
   // the name, for every later GET /v1/models). Invalid bytes are now replaced by U+FFFD.
