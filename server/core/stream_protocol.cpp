@@ -145,7 +145,7 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   if (request.first_band() > request.last_band()) {
     return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, "first_band above last_band");
   }
-  if (request.last_band() > static_cast<std::uint32_t>(limits.max_band)) {
+  if (request.last_band() > static_cast<std::uint64_t>(limits.max_band)) {
     return refuse(v1::ERROR_CODE_LIMIT, "last_band " + std::to_string(request.last_band()) +
                                             " above this server's max_band " + std::to_string(limits.max_band));
   }
@@ -206,7 +206,7 @@ void StreamProtocol::update_stream(const v1::UpdateStreamRange& request, StreamA
                       nullptr, out);
   }
   const int max_band = service_.limits().max_band;
-  if (request.last_band() > static_cast<std::uint32_t>(max_band)) {
+  if (request.last_band() > static_cast<std::uint64_t>(max_band)) {
     // The stream goes on unchanged, so the Error does not carry its id.
     return send_error(v1::ERROR_CODE_LIMIT, "update of stream " + std::to_string(request.stream_id()) + ": last_band " +
                                                 std::to_string(request.last_band()) + " above max_band " +

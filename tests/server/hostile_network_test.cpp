@@ -161,6 +161,12 @@ TEST(HostileNetwork, BandRangesOutOfBoundsAreRefusedWithTheirStream) {
                   v1::ERROR_CODE_LIMIT, "last_band 4294967295 above this server's max_band 24"});
   rows.push_back({"last_band 513 (above kMaxSupportedBand)", stream_request(3, "unit-cube", 0, 513), v1::ERROR_CODE_LIMIT,
                   "last_band 513 above this server's max_band 24"});
+  {
+    // 2^40 on the wire (a 64-bit client, or a hostile one): refused whole, not truncated to band 0.
+    v1::ClientMessage huge = stream_request(7, "unit-cube", 0, 1);
+    huge.mutable_stream_request()->set_last_band(std::uint64_t{1} << 40);
+    rows.push_back({"last_band 2^40", huge, v1::ERROR_CODE_LIMIT, "last_band 1099511627776 above this server's max_band 24"});
+  }
   rows.push_back({"first 25 last 25", stream_request(4, "unit-cube", 25, 25), v1::ERROR_CODE_LIMIT,
                   "last_band 25 above this server's max_band 24"});
   rows.push_back({"first above last", stream_request(5, "unit-cube", 9, 3), v1::ERROR_CODE_INVALID_ARGUMENT,
