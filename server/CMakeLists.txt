@@ -18,6 +18,7 @@ add_library(chihat_server_core STATIC
   core/http_bands.cpp
   core/http_writes.cpp
   core/http_reconstruction.cpp
+  core/http_static.cpp
   core/stream_protocol.cpp
   core/http_api.cpp
 )

@@ -3,6 +3,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -44,12 +45,27 @@ spdlog::level::level_enum to_spdlog(LogLevel level) {
   return spdlog::level::info;
 }
 
+// The web viewer's files when --web-root is not given: those the build produced next to the
+// executable (build/web beside build/server/) or installed with it (share/chihat/web); empty
+// when neither exists, and then / answers 404.
+std::string default_web_root() {
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) return {};
+  for (const char* relative : {"../web", "../share/chihat/web"}) {
+    const std::filesystem::path dir = exe.parent_path() / relative;
+    if (std::filesystem::is_regular_file(dir / "index.html", ec)) return dir.lexically_normal().string();
+  }
+  return {};
+}
+
 std::chrono::milliseconds seconds(double s) {
   return std::chrono::milliseconds(static_cast<long long>(s * 1000));
 }
 
 // Every flag of chihat-server, with its default.
 struct ServerFlags {
+  std::string web_root = default_web_root();
   std::string models_dir, cache_dir, listen = "127.0.0.1", token, token_file, log_level = "info";
   std::uint64_t memory_budget = std::uint64_t{512} << 20, disk_budget = std::uint64_t{4} << 30;
   int port = 8080, workers = 0, io_threads = 1;
@@ -89,6 +105,7 @@ void add_service_flags(CLI::App& app, ServerFlags& f) {
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error or off")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
       ->capture_default_str();
+  app.add_option("--web-root", f.web_root, "Directory of the web viewer served at / (empty: none)")->capture_default_str();
   app.add_option("--cors-origin", f.cors_origins, "Allowed browser Origin (repeatable; * for any)");
 }
 
@@ -156,6 +173,7 @@ std::variant<ServiceOptions, std::string> service_options(ServerFlags& f) {
   options.workers = f.workers;
   options.precompute_bands = f.precompute_bands;
   options.cors_origins = f.cors_origins;
+  options.web_root = f.web_root;
   options.server_name = std::string("chihat/") + CHIHAT_VERSION;
   options.cache.memory_budget_bytes = static_cast<std::size_t>(f.memory_budget);
   options.cache.disk_budget_bytes = f.disk_budget;

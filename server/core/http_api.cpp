@@ -41,6 +41,7 @@ Response route(Service& service, const Request& request, const Target& target) {
     r.set(http::field::cache_control, "no-store");
     return r;
   }
+  if (auto page = get_static(service, request, target)) return std::move(*page);  // the web viewer
   if (s.size() < 2 || s[0] != "v1") {
     return error_response(service, request, http::status::not_found, error_code::kNotFound, "no such endpoint");
   }

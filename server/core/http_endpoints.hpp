@@ -4,6 +4,8 @@
 // checked the method, the model id's form and the write token where one is needed.
 // Thread safety: as handle_request (any thread; Service is thread-safe).
 
+#include <cstddef>
+#include <optional>
 #include <string_view>
 
 #include "core/catalog.hpp"
@@ -31,5 +33,14 @@ Response delete_model(Service& service, const Request& request, std::string_view
 // the models involved, then a reconstruction).
 Response get_filtered(Service& service, const Request& request, const Target& target, const ModelPtr& model);
 Response post_transfer(Service& service, const Request& request);
+
+// http_static.cpp: the web viewer's files from ServiceOptions::web_root — GET / and /view/{id}
+// (the page), /web/{file} (its assets); nullopt for any other path. Reads one file, at most
+// kMaxStaticFileBytes, per 200; a 304 reads none. Refuses names outside [A-Za-z0-9._-], leading
+// dots, percent escapes and paths that leave the root through a link.
+inline constexpr std::size_t kMaxStaticFileBytes = std::size_t{8} << 20;
+inline constexpr std::size_t kMaxStaticNameBytes = 128;  // one path segment
+inline constexpr std::size_t kMaxStaticDepth = 4;        // segments after /web/
+std::optional<Response> get_static(Service& service, const Request& request, const Target& target);
 
 }  // namespace chihat::server::api

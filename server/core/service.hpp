@@ -43,6 +43,7 @@ struct ServiceOptions {
   // Bands 0..precompute_bands of every model loaded or uploaded are computed in the background
   // (ComputePool::submit_background: a client's request always goes first); -1: none.
   int precompute_bands = -1;
+  std::string web_root;                    // the web viewer's files (http_static.cpp); empty: not served
 };
 
 class Service {

@@ -10,6 +10,7 @@ add_executable(chihat_server_tests
   hostile_network_test.cpp
   hostile_http_test.cpp
   config_file_test.cpp
+  http_static_test.cpp
 )
 target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
                                                   GTest::gtest GTest::gtest_main chihat::test_support chihat::server_config
