@@ -34,6 +34,7 @@ add_subdirectory(common)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(web)  # the browser viewer's assets (docs/web-viewer.md)
 
 if(CHIHAT_BUILD_TESTS)
   enable_testing()

@@ -56,6 +56,9 @@ endif()
 if(TARGET chihat-view)
   add_subdirectory(viewer)
 endif()
+if(TARGET chihat-server AND NOT CHIHAT_SANITIZE)
+  add_subdirectory(web)  # node and Chromium tests of the web viewer; none under the sanitizers
+endif()
 
 # The layering of docs/ARCHITECTURE.md: no include points up the order of common/'s folders,
 # common/ knows nothing of the network side, server/ and client/ never include each other.

@@ -1,0 +1,442 @@
+// The page: / lists the models (GET /v1/models); /view/ID streams model ID over the WebSocket
+// /v1/stream (subprotocol chihat.v1, proto/README.md), hands every band to the LOD worker
+// (lod_worker.js) and draws the levels it returns with three.js. Query of /view/ID:
+//   band=B          the band to stream up to and show (default 12)
+//   mode=frustum    view-dependent: stream only the triangles in the view, re-requested when
+//                   the view has been still for SETTLE_SECONDS (as client/viewer/app.cpp)
+//   cam=ex,ey,ez,tx,ty,tz   camera eye and target, model-frame coordinates relative to its centre
+//   enc=float64|float32|quantized16
+// window.chihatViewer.status() -> {model, band, complete, triangles, error} for tests and scripts.
+
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const SETTLE_SECONDS = 0.6;
+const DEFAULT_BAND = 12;
+// Above this the grid (≈ 4·(b+1) samples per axis, 8 bytes each) outgrows a browser tab.
+const MAX_BROWSER_BAND = 48;
+const ENCODINGS = { float64: 1, float32: 2, quantized16: 3 };
+
+const state = {
+  model: null,        // the model's JSON from /v1/models/ID
+  error: '',
+  target: DEFAULT_BAND,
+  shownBand: -1,
+  triangles: 0,
+  generation: 0,      // one per selection: a new one forgets the bands of the previous
+  streamId: 0,        // the open stream (0: none); continuation streams keep the generation
+  streamOpen: false,
+  requestedLast: -1,  // the last band asked for in this generation
+  received: [],       // bands of this generation received
+  bytes: 0,
+  requestedAt: 0,     // performance.now() of the generation's first request
+  lastBandAt: 0,
+  firstLevelSeconds: null,
+  levels: [],         // {band, grid, triangles, seconds} per level shown
+  requests: [],       // every StreamRequest sent, as plain objects
+  selection: null,    // the selection of this generation (null: whole model)
+};
+
+function showError(message) {
+  state.error = message;
+  const box = document.getElementById('error');
+  box.textContent = message;
+  box.hidden = false;
+}
+
+async function fetchJson(url) {
+  let response;
+  try {
+    response = await fetch(url, { headers: { Accept: 'application/json' } });
+  } catch (e) {
+    throw new Error(`the server is gone: ${url} could not be fetched (${e.message})`);
+  }
+  const body = await response.json().catch(() => null);
+  if (!response.ok) throw new Error(body?.message ? `${body.message} (HTTP ${response.status})` : `HTTP ${response.status} for ${url}`);
+  return body;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The model list
+
+async function showList() {
+  document.getElementById('list').hidden = false;
+  const { models } = await fetchJson('/v1/models');
+  const body = document.querySelector('#models tbody');
+  for (const m of models) {
+    const row = document.createElement('tr');
+    const link = document.createElement('a');
+    link.href = `/view/${encodeURIComponent(m.id)}`;
+    link.textContent = m.name && m.name !== m.id ? `${m.id} (${m.name})` : m.id;
+    const cells = [link, m.triangles.toLocaleString('en'), m.volume.toPrecision(6), String(m.bands_available), String(m.max_band)];
+    for (const c of cells) {
+      const td = document.createElement('td');
+      if (typeof c === 'string') td.textContent = c; else td.append(c);
+      row.append(td);
+    }
+    body.append(row);
+  }
+  if (models.length === 0) body.innerHTML = '<tr><td colspan="5">no models (start chihat-server with --models DIR)</td></tr>';
+}
+
+// ---------------------------------------------------------------------------------------------
+// The viewer
+
+let proto = null;     // {ClientMessage, ServerMessage}
+let socket = null;
+let worker = null;
+let renderer, scene, camera, controls, mesh = null;
+let mode = 'whole';
+let lastChange = 0, requestedPose = null;
+
+async function loadProto() {
+  const text = await (await fetch('/web/chihat.proto')).text();
+  const root = globalThis.protobuf.parse(text).root;
+  return { ClientMessage: root.lookupType('chihat.v1.ClientMessage'), ServerMessage: root.lookupType('chihat.v1.ServerMessage') };
+}
+
+function send(message) {
+  const ClientMessage = proto.ClientMessage;
+  socket.send(ClientMessage.encode(ClientMessage.create(message)).finish());
+}
+
+function currentPose() {
+  return [...camera.position.toArray(), ...controls.target.toArray()];
+}
+
+function samePose(a, b) {
+  if (!a || !b) return false;
+  const r = state.radius;
+  return a.every((v, i) => Math.abs(v - b[i]) <= 1e-4 * r);
+}
+
+// The view as a Frustum selection in mesh units (client/viewer/camera.cpp's OrbitCamera::frustum).
+function frustumSelection() {
+  const c = state.model.frame_centre;
+  const direction = new THREE.Vector3();
+  camera.getWorldDirection(direction);
+  const up = new THREE.Vector3(0, 1, 0).applyQuaternion(camera.quaternion);
+  const v = (x, y, z) => ({ x, y, z });
+  return {
+    frustum: {
+      eye: v(camera.position.x + c[0], camera.position.y + c[1], camera.position.z + c[2]),
+      direction: v(direction.x, direction.y, direction.z),
+      up: v(up.x, up.y, up.z),
+      verticalFovDegrees: camera.fov,
+      aspect: camera.aspect,
+      nearPlane: camera.near,
+      farPlane: camera.far,
+    },
+  };
+}
+
+// A new generation: the bands of the old selection are dropped, 0..target requested.
+function startGeneration() {
+  if (state.streamOpen) send({ cancelStream: { streamId: state.streamId } });
+  state.generation += 1;
+  state.received = [];
+  state.bytes = 0;
+  state.shownBand = -1;
+  state.firstLevelSeconds = null;
+  state.requestedLast = -1;
+  state.requestedAt = performance.now();
+  state.selection = mode === 'frustum' ? frustumSelection() : null;
+  requestedPose = currentPose();
+  const m = state.model;
+  worker.postMessage({ type: 'reset', generation: state.generation, frame: { centre: m.frame_centre, period: m.frame_period } });
+  requestBands(0, state.target);
+}
+
+function requestBands(first, last) {
+  state.streamId += 1;
+  const request = {
+    streamId: state.streamId,
+    modelId: state.model.id,
+    firstBand: first,
+    lastBand: last,
+    encoding: state.encoding,
+  };
+  if (state.selection) request.selection = state.selection;
+  state.requests.push(JSON.parse(JSON.stringify(request)));
+  send({ streamRequest: request });
+  state.streamOpen = true;
+  state.requestedLast = last;
+}
+
+// The band slider: more bands are asked for from the open stream or a continuation stream.
+function setTarget(band) {
+  state.target = band;
+  document.getElementById('band-value').textContent = String(band);
+  worker.postMessage({ type: 'want', band });
+  if (band > state.requestedLast) {
+    if (state.streamOpen) {
+      send({ updateStreamRange: { streamId: state.streamId, lastBand: band } });
+      state.requestedLast = band;
+    } else {
+      requestBands(state.requestedLast + 1, band);
+    }
+  }
+  updateUrl();
+  updatePanel();
+}
+
+function contiguousReceived() {
+  let b = -1;
+  while (state.received[b + 1]) ++b;
+  return b;
+}
+
+function onServerMessage(data) {
+  let message;
+  try {
+    message = proto.ServerMessage.decode(new Uint8Array(data));
+  } catch (e) {
+    showError(`protocol error: a frame from the server is not a chihat.v1 ServerMessage (${e.message})`);
+    socket.close(1002, 'protocol error');
+    return;
+  }
+  if (message.kind === 'band') {
+    const band = message.band;
+    if (band.streamId !== state.streamId) return;  // a cancelled stream's bands still in flight
+    state.received[band.band] = true;
+    state.bytes += band.payload.length;
+    state.lastBandAt = performance.now();
+    const payload = band.payload.slice().buffer;  // its own buffer, transferred to the worker
+    worker.postMessage({ type: 'band', generation: state.generation, band: band.band, encoding: band.encoding,
+                         count: band.count, payload }, [payload]);
+  } else if (message.kind === 'endOfStream') {
+    if (message.endOfStream.streamId === state.streamId) state.streamOpen = false;
+  } else if (message.kind === 'error') {
+    const e = message.error;
+    const codes = ['unspecified', 'invalid argument', 'I/O', 'parse', 'limit', 'invalid mesh', 'not found', 'internal',
+                   'protocol', 'overloaded'];
+    const own = e.streamId === undefined || e.streamId === null || e.streamId === state.streamId;
+    if (own) {
+      if (e.streamId === state.streamId) state.streamOpen = false;
+      showError(`server error (${codes[e.code] ?? e.code}): ${e.message}`);
+    }
+  }
+  updatePanel();
+}
+
+function onLevel(level) {
+  if (level.generation !== state.generation) return;
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(level.positions, 3));
+  geometry.setAttribute('normal', new THREE.BufferAttribute(level.normals, 3));
+  geometry.setIndex(new THREE.BufferAttribute(level.indices, 1));
+  geometry.computeBoundingSphere();
+  if (mesh) {
+    mesh.geometry.dispose();
+    mesh.geometry = geometry;
+  } else {
+    mesh = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: 0xd8b47a, roughness: 0.55, metalness: 0.05 }));
+    scene.add(mesh);
+  }
+  state.shownBand = level.band;
+  state.triangles = level.triangles;
+  if (state.firstLevelSeconds === null) state.firstLevelSeconds = (performance.now() - state.requestedAt) / 1000;
+  state.levels.push({ band: level.band, grid: level.grid, triangles: level.triangles, seconds: level.seconds,
+                      totalSeconds: level.totalSeconds, generation: level.generation });
+  const s = level.seconds;
+  document.getElementById('level').textContent =
+    `level: band ${level.band}, grid ${level.grid}³, ${level.triangles.toLocaleString('en')} triangles\n` +
+    `reconstructed in ${(level.totalSeconds * 1000).toFixed(0)} ms (FFT ${(s.fft * 1000).toFixed(0)}, ` +
+    `isosurface ${(s.isosurface * 1000).toFixed(0)} ms)`;
+  updatePanel();
+}
+
+function updatePanel() {
+  const got = state.received.filter(Boolean).length;
+  const seconds = state.lastBandAt > state.requestedAt ? (state.lastBandAt - state.requestedAt) / 1000 : 0;
+  const what = state.selection ? 'view frustum' : 'whole model';
+  document.getElementById('progress').textContent =
+    `${what}: ${got} of ${state.target + 1} bands, ${(state.bytes / 1024).toFixed(1)} KiB in ${seconds.toFixed(2)} s` +
+    (state.firstLevelSeconds !== null ? `\nfirst level after ${(state.firstLevelSeconds * 1000).toFixed(0)} ms` : '');
+}
+
+function updateUrl() {
+  const q = new URLSearchParams(location.search);
+  q.set('band', String(state.target));
+  if (mode === 'frustum') q.set('mode', 'frustum'); else q.delete('mode');
+  if (camera) q.set('cam', currentPose().map((v) => v.toPrecision(5)).join(','));
+  history.replaceState(null, '', `${location.pathname}?${q}`);
+}
+
+function frameCamera() {
+  const m = state.model;
+  const c = m.frame_centre;
+  const size = [0, 1, 2].map((i) => m.bbox_max[i] - m.bbox_min[i]);
+  const mid = [0, 1, 2].map((i) => 0.5 * (m.bbox_max[i] + m.bbox_min[i]) - c[i]);
+  state.radius = 0.5 * Math.hypot(...size) || 1;
+  const q = new URLSearchParams(location.search).get('cam');
+  const cam = q ? q.split(',').map(Number) : null;
+  if (cam && cam.length === 6 && cam.every(Number.isFinite)) {
+    camera.position.set(cam[0], cam[1], cam[2]);
+    controls.target.set(cam[3], cam[4], cam[5]);
+  } else {
+    // As the native viewer: yaw 0.6, pitch 0.35, the bounding sphere filling ~80 % of the height.
+    const distance = state.radius / Math.sin(THREE.MathUtils.degToRad(camera.fov) / 2) * 1.2;
+    const yaw = 0.6, pitch = 0.35;
+    controls.target.set(...mid);
+    camera.position.set(mid[0] + distance * Math.cos(pitch) * Math.sin(yaw), mid[1] + distance * Math.sin(pitch),
+                        mid[2] + distance * Math.cos(pitch) * Math.cos(yaw));
+  }
+  controls.update();
+}
+
+// Near and far bracket the framed sphere seen from the eye (camera.cpp), so that the frustum
+// selection holds the whole model when it is all in view.
+function updateClipping() {
+  const d = camera.position.length();
+  camera.near = Math.max(d - 2 * state.radius, state.radius * 0.005);
+  camera.far = d + 2 * state.radius;
+  camera.updateProjectionMatrix();
+}
+
+function resize() {
+  const host = document.getElementById('canvas-host');
+  const w = host.clientWidth || 1, h = host.clientHeight || 1;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+
+function animate() {
+  requestAnimationFrame(animate);
+  controls.update();
+  updateClipping();
+  if (mode === 'frustum' && (performance.now() - lastChange) / 1000 >= SETTLE_SECONDS && !samePose(currentPose(), requestedPose)) {
+    startGeneration();
+    updateUrl();
+  }
+  renderer.render(scene, camera);
+}
+
+function openSocket() {
+  return new Promise((resolve, reject) => {
+    const url = `${location.protocol === 'https:' ? 'wss:' : 'ws:'}//${location.host}/v1/stream`;
+    socket = new WebSocket(url, 'chihat.v1');
+    socket.binaryType = 'arraybuffer';
+    let opened = false;
+    socket.onopen = () => { opened = true; resolve(); };
+    socket.onmessage = (event) => {
+      if (typeof event.data === 'string') {
+        showError('protocol error: the server sent a text frame');
+        return;
+      }
+      onServerMessage(event.data);
+    };
+    socket.onclose = (event) => {
+      state.streamOpen = false;
+      if (event.code === 1002 && state.error) return;
+      const why = event.reason ? `: ${event.reason}` : '';
+      const message = opened ? `the server is gone: the stream connection closed (code ${event.code}${why})`
+                             : `the server is gone: cannot open ${url} (code ${event.code}${why})`;
+      if (!opened) reject(new Error(message)); else showError(message);
+    };
+  });
+}
+
+async function showViewer(id) {
+  document.getElementById('viewer').hidden = false;
+  state.modelId = id;
+  const q = new URLSearchParams(location.search);
+  mode = q.get('mode') === 'frustum' ? 'frustum' : 'whole';
+  state.encoding = ENCODINGS[q.get('enc')] ?? 0;
+  try {
+    state.model = await fetchJson(`/v1/models/${encodeURIComponent(id)}`);
+  } catch (e) {
+    throw new Error(`unknown model '${id}': ${e.message}`);
+  }
+  const m = state.model;
+  const top = Math.min(m.max_band, MAX_BROWSER_BAND);
+  const asked = Number.parseInt(q.get('band') ?? '', 10);
+  state.target = Number.isInteger(asked) ? Math.max(0, Math.min(asked, top)) : Math.min(DEFAULT_BAND, top);
+  document.getElementById('model-name').textContent = m.name && m.name !== m.id ? `${m.id} (${m.name})` : m.id;
+  document.title = `${m.id} · chihat`;
+  const slider = document.getElementById('band');
+  slider.max = String(top);
+  slider.value = String(state.target);
+  document.getElementById('band-value').textContent = String(state.target);
+  slider.addEventListener('input', () => setTarget(Number(slider.value)));
+  const select = document.getElementById('mode');
+  select.value = mode;
+  select.addEventListener('change', () => { mode = select.value; startGeneration(); updateUrl(); });
+
+  renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+  renderer.setClearColor(0x212328);
+  document.getElementById('canvas-host').append(renderer.domElement);
+  scene = new THREE.Scene();
+  camera = new THREE.PerspectiveCamera(45, 1, 0.01, 100);
+  scene.add(new THREE.HemisphereLight(0xeef2ff, 0x30281e, 1.4));
+  const light = new THREE.DirectionalLight(0xffffff, 1.6);
+  light.position.set(0.5, 1, 0.8);
+  camera.add(light);  // a headlight: the lit side is the one in view
+  scene.add(camera);
+  controls = new OrbitControls(camera, renderer.domElement);
+  controls.enableDamping = false;
+  controls.addEventListener('change', () => { lastChange = performance.now(); });
+  frameCamera();
+  resize();
+  updateClipping();
+  window.addEventListener('resize', resize);
+
+  proto = await loadProto();
+  worker = new Worker('/web/lod_worker.js', { type: 'module' });
+  worker.onmessage = (event) => {
+    if (event.data.type === 'level') onLevel(event.data);
+    else if (event.data.type === 'error') showError(`cannot decode the stream: ${event.data.message}`);
+  };
+  worker.onerror = (event) => showError(`the reconstruction worker failed: ${event.message}`);
+  await openSocket();
+  worker.postMessage({ type: 'want', band: state.target });
+  startGeneration();
+  updateUrl();
+  animate();
+}
+
+// Fraction of canvas pixels that differ from the background, for tests: 0 when nothing is drawn.
+function coverage() {
+  if (!renderer) return 0;
+  renderer.render(scene, camera);
+  const gl = renderer.getContext();
+  const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+  const pixels = new Uint8Array(4 * w * h);
+  gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, pixels);
+  let drawn = 0;
+  for (let i = 0; i < pixels.length; i += 4) {
+    if (Math.abs(pixels[i] - 0x21) + Math.abs(pixels[i + 1] - 0x23) + Math.abs(pixels[i + 2] - 0x28) > 6) ++drawn;
+  }
+  return drawn / (w * h);
+}
+
+window.chihatViewer = {
+  status: () => ({
+    model: state.model?.id ?? state.modelId ?? null,
+    band: state.shownBand,
+    complete: state.model !== null && state.shownBand === state.target && contiguousReceived() >= state.target,
+    triangles: state.triangles,
+    error: state.error,
+  }),
+  // For tests and figures: what was asked of the server and how long the levels took.
+  requests: () => state.requests,
+  levels: () => state.levels,
+  figures: () => ({ firstLevelSeconds: state.firstLevelSeconds, bytes: state.bytes, bands: state.received.filter(Boolean).length }),
+  coverage,
+  setBand: (band) => { document.getElementById('band').value = String(band); setTarget(band); },
+  setMode: (m) => { const s = document.getElementById('mode'); s.value = m; s.dispatchEvent(new Event('change')); },
+  // Orbits the camera about its target by `radians` of azimuth and scales its distance by
+  // `scale`, as a drag and a wheel turn would.
+  orbit: (radians, scale = 1) => {
+    const offset = camera.position.clone().sub(controls.target).multiplyScalar(scale);
+    offset.applyAxisAngle(new THREE.Vector3(0, 1, 0), radians);
+    camera.position.copy(controls.target).add(offset);
+    controls.update();
+    lastChange = performance.now();
+  },
+};
+
+const match = location.pathname.match(/^\/view\/([^/]+)\/?$/);
+(match ? showViewer(decodeURIComponent(match[1])) : showList()).catch((e) => showError(e.message));

@@ -1,0 +1,180 @@
+// The web viewer in a real browser: Debian's headless Chromium (no browser download), driven by
+// playwright-core, against a real chihat-server started here on a free port with the
+// repository's samples/. Registered by tests/web/CMakeLists.txt (web.browser), which sets:
+//   CHIHAT_SERVER, CHIHAT_WEB_ROOT, CHIHAT_MODELS, CHIHAT_CHROMIUM, CHIHAT_WEB_FIGURES
+// Writes into CHIHAT_WEB_FIGURES the screenshot docs/figures/web-viewer.png is copied from and
+// figures.json (time to first level, reconstruction time per level) for docs/web-viewer.md.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { mkdirSync, writeFileSync } from 'node:fs';
+import { join } from 'node:path';
+import { after, before, test } from 'node:test';
+
+import { chromium } from 'playwright-core';
+
+const env = (name) => {
+  const value = process.env[name];
+  if (!value) throw new Error(`${name} is not set: run through ctest (web.browser)`);
+  return value;
+};
+const figuresDir = env('CHIHAT_WEB_FIGURES');
+mkdirSync(figuresDir, { recursive: true });
+const figures = {};
+
+let server, base, browser;
+
+function startServer() {
+  return new Promise((resolve, reject) => {
+    const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), '--web-root', env('CHIHAT_WEB_ROOT'),
+                                               '--rate-limit', '0', '--log-level', 'warn'], { stdio: ['ignore', 'pipe', 'inherit'] });
+    let out = '';
+    const timer = setTimeout(() => reject(new Error(`chihat-server printed no address in 30 s: ${out}`)), 30000);
+    child.stdout.on('data', (chunk) => {
+      out += chunk;
+      const m = out.match(/listening on (http:\/\/\S+)/);
+      if (m) { clearTimeout(timer); resolve({ child, url: m[1] }); }
+    });
+    child.on('exit', (code) => reject(new Error(`chihat-server exited with ${code} before listening: ${out}`)));
+  });
+}
+
+before(async () => {
+  ({ child: server, url: base } = await startServer());
+  browser = await chromium.launch({
+    executablePath: env('CHIHAT_CHROMIUM'),
+    // Root in CI: no sandbox. WebGL without a GPU: SwiftShader through ANGLE.
+    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist'],
+  });
+});
+
+after(async () => {
+  await browser?.close();
+  if (server && server.exitCode === null) server.kill('SIGTERM');
+  writeFileSync(join(figuresDir, 'figures.json'), JSON.stringify(figures, null, 2));
+});
+
+async function newPage() {
+  const page = await browser.newPage({ viewport: { width: 960, height: 640 } });
+  const problems = [];
+  page.on('pageerror', (e) => problems.push(e.message));
+  page.problems = problems;
+  return page;
+}
+
+const status = (page) => page.evaluate(() => window.chihatViewer.status());
+
+async function waitForBand(page, band, timeout = 60000) {
+  await page.waitForFunction((b) => {
+    const s = window.chihatViewer?.status();
+    return s && (s.error || (s.complete && s.band === b));
+  }, band, { timeout, polling: 100 });
+  const s = await status(page);
+  assert.equal(s.error, '', `no error while waiting for band ${band}`);
+  assert.equal(s.band, band);
+  return s;
+}
+
+test('the model list shows every sample with its figures and links to the viewer', async () => {
+  const page = await newPage();
+  const response = await page.goto(`${base}/`);
+  assert.equal(response.status(), 200);
+  assert.match(response.headers()['content-type'], /^text\/html/);
+  await page.waitForSelector('#models tbody tr a');
+  const rows = await page.$$eval('#models tbody tr', (trs) => trs.map((tr) => [...tr.cells].map((c) => c.textContent)));
+  const ids = rows.map((r) => r[0]);
+  for (const id of ['bob-11k', 'plate-holes-1k', 'spot-6k']) assert.ok(ids.some((t) => t.startsWith(id)), `${id} listed: ${ids}`);
+  const plate = rows.find((r) => r[0].startsWith('plate-holes-1k'));
+  assert.ok(Number(plate[1].replace(/,/g, '')) > 500, `triangles column: ${plate}`);
+  await page.click('text=plate-holes-1k');
+  await page.waitForURL(/\/view\/plate-holes-1k/);
+  await waitForBand(page, 12);
+  assert.deepEqual(page.problems, []);
+  await page.close();
+});
+
+test('levels of detail: band 4, then 10, drawn and different', async () => {
+  const page = await newPage();
+  await page.goto(`${base}/view/spot-6k?band=4`);
+  const s4 = await waitForBand(page, 4);
+  assert.equal(s4.model, 'spot-6k');
+  assert.ok(s4.triangles > 100, `band 4 has ${s4.triangles} triangles`);
+  const coverage4 = await page.evaluate(() => window.chihatViewer.coverage());
+  assert.ok(coverage4 > 0.03, `band 4 covers ${coverage4} of the canvas`);
+  const shot4 = await page.locator('canvas').screenshot();
+  figures.firstLevelSeconds = (await page.evaluate(() => window.chihatViewer.figures())).firstLevelSeconds;
+
+  await page.evaluate(() => window.chihatViewer.setBand(10));
+  const s10 = await waitForBand(page, 10);
+  assert.ok(s10.triangles > s4.triangles, `band 10 (${s10.triangles}) finer than band 4 (${s4.triangles})`);
+  const coverage10 = await page.evaluate(() => window.chihatViewer.coverage());
+  assert.ok(coverage10 > 0.03, `band 10 covers ${coverage10}`);
+  const shot10 = await page.locator('canvas').screenshot();
+  assert.notDeepEqual(shot4, shot10, 'the screenshots at bands 4 and 10 differ');
+  // Raising the band kept bands 0..4: the open stream was extended (UpdateStreamRange), or, once
+  // it had ended, a continuation asked for bands 5..10 only.
+  const requests = await page.evaluate(() => window.chihatViewer.requests());
+  assert.equal(requests[0].firstBand ?? 0, 0);
+  assert.equal(requests[0].lastBand, 4);
+  assert.ok(requests.length <= 2, JSON.stringify(requests));
+  if (requests.length === 2) {
+    assert.equal(requests[1].firstBand, 5);
+    assert.equal(requests[1].lastBand, 10);
+    assert.equal(requests[1].selection, undefined);
+  }
+  assert.ok(/band=10/.test(page.url()), `the URL carries the band: ${page.url()}`);
+  assert.deepEqual(page.problems, []);
+  await page.close();
+});
+
+test('frustum mode requests the view, and again once a moved view settles', async () => {
+  const page = await newPage();
+  await page.goto(`${base}/view/bob-11k?band=8`);
+  await waitForBand(page, 8);
+  const whole = await status(page);
+  await page.evaluate(() => window.chihatViewer.setMode('frustum'));
+  await page.waitForFunction(() => window.chihatViewer.requests().length === 2);
+  let requests = await page.evaluate(() => window.chihatViewer.requests());
+  assert.equal(requests[0].selection, undefined, 'whole model first');
+  const first = requests[1].selection?.frustum;
+  assert.ok(first, `the second request is a frustum: ${JSON.stringify(requests[1])}`);
+  assert.ok(first.verticalFovDegrees > 0 && first.aspect > 1 && first.nearPlane > 0 && first.farPlane > first.nearPlane);
+  await waitForBand(page, 8);
+  // Turn the view a quarter round and move in: part of the model leaves the view.
+  await page.evaluate(() => window.chihatViewer.orbit(Math.PI / 2, 0.4));
+  await page.waitForFunction(() => window.chihatViewer.requests().length === 3, null, { timeout: 10000 });
+  requests = await page.evaluate(() => window.chihatViewer.requests());
+  const moved = requests[2].selection.frustum;
+  assert.ok(Math.hypot(moved.eye.x - first.eye.x, moved.eye.y - first.eye.y, moved.eye.z - first.eye.z) > 0.1,
+            `the eye moved: ${JSON.stringify(first.eye)} -> ${JSON.stringify(moved.eye)}`);
+  const s = await waitForBand(page, 8);
+  assert.ok(s.triangles > 0 && s.triangles !== whole.triangles, `frustum level ${s.triangles}, whole ${whole.triangles}`);
+  assert.match(page.url(), /mode=frustum/);
+  assert.deepEqual(page.problems, []);
+  await page.close();
+});
+
+test('an unknown model shows its error', async () => {
+  const page = await newPage();
+  await page.goto(`${base}/view/no-such-model`);
+  await page.waitForFunction(() => window.chihatViewer.status().error !== '');
+  const s = await status(page);
+  assert.match(s.error, /unknown model 'no-such-model'.*no model 'no-such-model'.*404/);
+  assert.equal(await page.isVisible('#error'), true);
+  assert.match(await page.textContent('#error'), /no-such-model/);
+  await page.close();
+});
+
+test('the figure for the docs, reconstruction times, and the server going away', async () => {
+  const page = await newPage();
+  await page.goto(`${base}/view/spot-6k?band=20`);
+  await waitForBand(page, 20, 90000);
+  await page.screenshot({ path: join(figuresDir, 'web-viewer.png') });
+  const levels = await page.evaluate(() => window.chihatViewer.levels());
+  figures.levels = levels.map((l) => ({ band: l.band, grid: l.grid, triangles: l.triangles, ms: Math.round(l.totalSeconds * 1000),
+                                        fftMs: Math.round(l.seconds.fft * 1000), isosurfaceMs: Math.round(l.seconds.isosurface * 1000) }));
+  figures.stream = await page.evaluate(() => window.chihatViewer.figures());
+  server.kill('SIGTERM');
+  await page.waitForFunction(() => window.chihatViewer.status().error !== '', null, { timeout: 15000 });
+  assert.match((await status(page)).error, /the server is gone/);
+  await page.close();
+});
