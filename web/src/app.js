@@ -87,7 +87,7 @@ let socket = null;
 let worker = null;
 let renderer, scene, camera, controls, mesh = null;
 let mode = 'whole';
-let lastChange = 0, requestedPose = null;
+let lastChange = 0, requestedPose = null, urlPose = null;
 
 async function loadProto() {
   const text = await (await fetch('/web/chihat.proto')).text();
@@ -259,7 +259,10 @@ function updateUrl() {
   const q = new URLSearchParams(location.search);
   q.set('band', String(state.target));
   if (mode === 'frustum') q.set('mode', 'frustum'); else q.delete('mode');
-  if (camera) q.set('cam', currentPose().map((v) => v.toPrecision(5)).join(','));
+  if (camera) {
+    urlPose = currentPose();
+    q.set('cam', urlPose.map((v) => v.toPrecision(5)).join(','));
+  }
   history.replaceState(null, '', `${location.pathname}?${q}`);
 }
 
@@ -306,10 +309,10 @@ function animate() {
   requestAnimationFrame(animate);
   controls.update();
   updateClipping();
-  if (mode === 'frustum' && (performance.now() - lastChange) / 1000 >= SETTLE_SECONDS && !samePose(currentPose(), requestedPose)) {
-    startGeneration();
-    updateUrl();
-  }
+  const settled = (performance.now() - lastChange) / 1000 >= SETTLE_SECONDS;
+  if (settled && mode === 'frustum' && !samePose(currentPose(), requestedPose)) startGeneration();
+  // The shareable URL follows the settled view (replaceState, not on every frame of a drag).
+  if (settled && !samePose(currentPose(), urlPose)) updateUrl();
   renderer.render(scene, camera);
 }
 
@@ -387,7 +390,7 @@ async function showViewer(id) {
   worker = new Worker('/web/lod_worker.js', { type: 'module' });
   worker.onmessage = (event) => {
     if (event.data.type === 'level') onLevel(event.data);
-    else if (event.data.type === 'error') showError(`cannot decode the stream: ${event.data.message}`);
+    else if (event.data.type === 'error') showError(event.data.message);
   };
   worker.onerror = (event) => showError(`the reconstruction worker failed: ${event.message}`);
   await openSocket();

@@ -7,7 +7,8 @@
 //   {type: 'want', band}                                  -1 follows the newest contiguous band
 // Messages out:
 //   {type: 'level', generation, band, grid, positions, normals, indices, triangles, seconds}
-//   {type: 'error', generation, message}                  a payload that does not decode
+//   {type: 'error', generation, message}                  a payload that does not decode, or a
+//                                                         level that cannot be built (one line)
 // A level is built only for the newest generation; while bands arrive faster than levels are
 // built, intermediate levels are skipped (the queue is drained before each build).
 
@@ -61,7 +62,13 @@ function schedule() {
   if (scheduled) return;
   scheduled = true;
   // A macrotask: band messages already queued are handled first, so a burst builds one level.
-  setTimeout(build, 0);
+  setTimeout(() => {
+    try {
+      build();
+    } catch (e) {
+      self.postMessage({ type: 'error', generation, message: `reconstruction failed: ${e.message}` });
+    }
+  }, 0);
 }
 
 self.onmessage = (event) => {
@@ -83,6 +90,6 @@ self.onmessage = (event) => {
       schedule();
     }
   } catch (e) {
-    self.postMessage({ type: 'error', generation, message: e.message });
+    self.postMessage({ type: 'error', generation, message: `protocol error: a band of the stream does not decode (${e.message})` });
   }
 };

@@ -160,35 +160,34 @@ function buildCaseTable() {
 
 let caseTable = null;
 
+const OFFSETS = Array.from({ length: 8 }, (_, c) => offset(c));
+
 // The level set {value = iso} of field {n, origin, spacing, data}: {positions: Float64Array
-// (xyz per vertex, mesh units), indices: Uint32Array, clamped, seconds}.
+// (xyz per vertex, mesh units), indices: Uint32Array, clamped, seconds}. Vertices and triangles
+// come in the order isosurface.cpp makes them.
 export function extractIsosurface(field, iso = 0.5) {
   const start = performance.now();
   caseTable ??= buildCaseTable();
   const { tets, polygons } = caseTable;
-  const { n, data, origin, spacing } = field;
-  const onBoundary = (x, y, z) => x === 0 || y === 0 || z === 0 || x === n - 1 || y === n - 1 || z === n - 1;
+  const { n, origin, spacing } = field;
+  const nn = n * n;
+  // A copy with the outer layer clamped to <= iso: one pass instead of a test per corner.
+  const data = Float64Array.from(field.data);
   let clamped = 0;
   for (let z = 0; z < n; ++z) {
     for (let y = 0; y < n; ++y) {
-      for (let x = 0; x < n; ++x) if (onBoundary(x, y, z) && data[(z * n + y) * n + x] > iso) ++clamped;
+      const row = (z * n + y) * n;
+      const whole = y === 0 || z === 0 || y === n - 1 || z === n - 1;
+      for (let x = 0; x < n; x += whole || x === n - 1 ? 1 : n - 1) {
+        if (data[row + x] > iso) { ++clamped; data[row + x] = iso; }
+      }
     }
   }
-  const value = (x, y, z) => {
-    const v = data[(z * n + y) * n + x];
-    return onBoundary(x, y, z) ? Math.min(v, iso) : v;
-  };
   const NONE = 0xffffffff;
   // Vertex ids of the crossing edges leaving each lattice point (7 directions) for planes z, z+1.
-  const slots = new Uint32Array(2 * n * n * 7).fill(NONE);
-  const slotIndex = (x, y, z, direction) => (((z & 1) * n + y) * n + x) * 7 + direction - 1;
+  const slots = new Uint32Array(2 * nn * 7).fill(NONE);
   let positions = new Float64Array(3 * 4096), vertexCount = 0;
   let indices = new Uint32Array(3 * 8192), indexCount = 0;
-  const pushVertex = (px, py, pz) => {
-    if (3 * vertexCount + 3 > positions.length) { const p = new Float64Array(positions.length * 2); p.set(positions); positions = p; }
-    positions[3 * vertexCount] = px; positions[3 * vertexCount + 1] = py; positions[3 * vertexCount + 2] = pz;
-    return vertexCount++;
-  };
   const pushTriangle = (a, b, c) => {
     if (indexCount + 3 > indices.length) { const p = new Uint32Array(indices.length * 2); p.set(indices); indices = p; }
     indices[indexCount++] = a; indices[indexCount++] = b; indices[indexCount++] = c;
@@ -199,38 +198,49 @@ export function extractIsosurface(field, iso = 0.5) {
     return dx * dx + dy * dy + dz * dz;
   };
   const v = new Float64Array(8);
+  const cornerIndex = new Int32Array(8);
   const cornerVertex = new Uint32Array(64);
   const id = [0, 0, 0, 0];
-  for (let z = 0; z + 1 < n; ++z) {
-    slots.fill(NONE, ((z + 1) & 1) * n * n * 7, (((z + 1) & 1) + 1) * n * n * 7);
-    for (let y = 0; y + 1 < n; ++y) {
-      for (let x = 0; x + 1 < n; ++x) {
+  let x = 0, y = 0, z = 0;
+  // The vertex on the cube edge between corners a and b (one a subset of the other), shared
+  // with the neighbouring cubes through the slots of the lattice point it leaves.
+  const vertex = (a, b) => {
+    const lo = (a & b) === a ? a : b, hi = lo === a ? b : a;
+    const cached = cornerVertex[lo * 8 + hi];
+    if (cached !== NONE) return cached;
+    const o = OFFSETS[lo];
+    const s = ((((z + o[2]) & 1) * n + y + o[1]) * n + x + o[0]) * 7 + (lo ^ hi) - 1;
+    if (slots[s] === NONE) {
+      const t = (iso - v[lo]) / (v[hi] - v[lo]);
+      const d = OFFSETS[lo ^ hi];
+      if (3 * vertexCount + 3 > positions.length) { const p = new Float64Array(positions.length * 2); p.set(positions); positions = p; }
+      positions[3 * vertexCount] = origin[0] + (x + o[0] + t * d[0]) * spacing;
+      positions[3 * vertexCount + 1] = origin[1] + (y + o[1] + t * d[1]) * spacing;
+      positions[3 * vertexCount + 2] = origin[2] + (z + o[2] + t * d[2]) * spacing;
+      slots[s] = vertexCount++;
+    }
+    cornerVertex[lo * 8 + hi] = slots[s];
+    return slots[s];
+  };
+  for (let c = 0; c < 8; ++c) cornerIndex[c] = (c & 1) + ((c >> 1) & 1) * n + ((c >> 2) & 1) * nn;
+  for (z = 0; z + 1 < n; ++z) {
+    slots.fill(NONE, ((z + 1) & 1) * nn * 7, (((z + 1) & 1) + 1) * nn * 7);
+    for (y = 0; y + 1 < n; ++y) {
+      const row = (z * n + y) * n;
+      for (x = 0; x + 1 < n; ++x) {
+        const base = row + x;
         let mask = 0;
         for (let c = 0; c < 8; ++c) {
-          v[c] = value(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-          if (v[c] > iso) mask |= 1 << c;
+          const value = data[base + cornerIndex[c]];
+          v[c] = value;
+          if (value > iso) mask |= 1 << c;
         }
         if (mask === 0 || mask === 255) continue;
         cornerVertex.fill(NONE);
-        const vertex = (a, b) => {
-          const lo = (a & b) === a ? a : b, hi = lo === a ? b : a;
-          const cached = cornerVertex[lo * 8 + hi];
-          if (cached !== NONE) return cached;
-          const o = offset(lo);
-          const s = slotIndex(x + o[0], y + o[1], z + o[2], lo ^ hi);
-          if (slots[s] === NONE) {
-            const t = (iso - v[lo]) / (v[hi] - v[lo]);
-            const d = offset(lo ^ hi);
-            slots[s] = pushVertex(origin[0] + (x + o[0] + t * d[0]) * spacing, origin[1] + (y + o[1] + t * d[1]) * spacing,
-                                  origin[2] + (z + o[2] + t * d[2]) * spacing);
-          }
-          cornerVertex[lo * 8 + hi] = slots[s];
-          return slots[s];
-        };
         for (let t = 0; t < 6; ++t) {
           const tet = tets[t];
-          let local = 0;
-          for (let i = 0; i < 4; ++i) local |= ((mask >> tet[i]) & 1) << i;
+          const local = ((mask >> tet[0]) & 1) | (((mask >> tet[1]) & 1) << 1) | (((mask >> tet[2]) & 1) << 2) |
+                        (((mask >> tet[3]) & 1) << 3);
           const poly = polygons[t][local];
           if (poly.length === 0) continue;
           for (let e = 0; e < poly.length; ++e) id[e] = vertex(poly[e][0], poly[e][1]);

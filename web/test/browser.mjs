@@ -121,7 +121,8 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
     assert.equal(requests[1].lastBand, 10);
     assert.equal(requests[1].selection, undefined);
   }
-  assert.ok(/band=10/.test(page.url()), `the URL carries the band: ${page.url()}`);
+  assert.ok(/band=10/.test(page.url()) && /cam=[-0-9.e]+((,|%2C)[-0-9.e]+){5}/.test(page.url()),
+            `the URL carries the band and the camera: ${page.url()}`);
   assert.deepEqual(page.problems, []);
   await page.close();
 });
@@ -169,10 +170,16 @@ test('the figure for the docs, reconstruction times, and the server going away',
   await page.goto(`${base}/view/spot-6k?band=20`);
   await waitForBand(page, 20, 90000);
   await page.screenshot({ path: join(figuresDir, 'web-viewer.png') });
+  figures.stream = await page.evaluate(() => window.chihatViewer.figures());
+  // Levels 8, 12 and 16 from the bands already received: reconstruction alone, the figures the
+  // docs set beside recon_bench's native ones.
+  for (const band of [8, 12, 16]) {
+    await page.evaluate((b) => window.chihatViewer.setBand(b), band);
+    await waitForBand(page, band);
+  }
   const levels = await page.evaluate(() => window.chihatViewer.levels());
   figures.levels = levels.map((l) => ({ band: l.band, grid: l.grid, triangles: l.triangles, ms: Math.round(l.totalSeconds * 1000),
                                         fftMs: Math.round(l.seconds.fft * 1000), isosurfaceMs: Math.round(l.seconds.isosurface * 1000) }));
-  figures.stream = await page.evaluate(() => window.chihatViewer.figures());
   server.kill('SIGTERM');
   await page.waitForFunction(() => window.chihatViewer.status().error !== '', null, { timeout: 15000 });
   assert.match((await status(page)).error, /the server is gone/);
