@@ -43,7 +43,23 @@ export function fftPlan(n, sign = 1) {
     cos[j] = Math.cos(a);
     sin[j] = sign * Math.sin(a);
   }
-  plan = { n, sign, factors, perm, cos, sin, re: new Float64Array(n), im: new Float64Array(n) };
+  // Per stage (bottom-up), the twiddles W_L^{r·k} of its butterflies, [k·p + r] (no modulo in the
+  // inner loop).
+  const stages = [];
+  for (let f = factors.length - 1, m = 1; f >= 0; --f) {
+    const p = factors[f], L = m * p, step = n / L;
+    const twr = new Float64Array(m * p), twi = new Float64Array(m * p);
+    for (let k = 0; k < m; ++k) {
+      for (let r = 0; r < p; ++r) {
+        const w = (r * k * step) % n;
+        twr[k * p + r] = cos[w];
+        twi[k * p + r] = sin[w];
+      }
+    }
+    stages.push({ p, m, twr, twi });
+    m = L;
+  }
+  plan = { n, sign, factors, perm, cos, sin, stages, re: new Float64Array(n), im: new Float64Array(n) };
   plans.set(key, plan);
   return plan;
 }
@@ -62,16 +78,14 @@ export function fftLines(plan, re, im, offset, stride, count, lineStride) {
       xi[perm[i]] = im[src];
     }
     // Stages bottom-up: the last factor first, with the blocks it combines of length m.
-    let m = 1;
-    for (let f = factors.length - 1; f >= 0; --f) {
-      const p = factors[f], L = m * p, step = n / L;
+    for (const { p, m, twr, twi } of plan.stages) {
+      const L = m * p;
       for (let block = 0; block < n; block += L) {
         for (let k = 0; k < m; ++k) {
           // Twiddle: input r of this butterfly times W_L^{r·k}.
           for (let r = 0; r < p; ++r) {
             const at = block + r * m + k;
-            const w = (r * k * step) % n;
-            const c = cos[w], s = sin[w];
+            const c = twr[k * p + r], s = twi[k * p + r];
             tr[r] = xr[at] * c - xi[at] * s;
             ti[r] = xr[at] * s + xi[at] * c;
           }
@@ -93,10 +107,10 @@ export function fftLines(plan, re, im, offset, stride, count, lineStride) {
             const pstep = n / p;
             for (let q = 0; q < p; ++q) {
               let sr = 0, si = 0;
-              for (let r = 0; r < p; ++r) {
-                const w = ((r * q) % p) * pstep;
-                sr += tr[r] * cos[w] - ti[r] * sin[w];
-                si += tr[r] * sin[w] + ti[r] * cos[w];
+              for (let r = 0, w = 0; r < p; ++r, w += q) {
+                const wi = (w % p) * pstep;
+                sr += tr[r] * cos[wi] - ti[r] * sin[wi];
+                si += tr[r] * sin[wi] + ti[r] * cos[wi];
               }
               xr[block + q * m + k] = sr;
               xi[block + q * m + k] = si;
@@ -104,7 +118,6 @@ export function fftLines(plan, re, im, offset, stride, count, lineStride) {
           }
         }
       }
-      m = L;
     }
     for (let i = 0; i < n; ++i) {
       const dst = base + i * stride;
