@@ -11,7 +11,7 @@ if(NOT CHIHAT_NODE)
 endif()
 
 add_executable(chihat_web_vectors web_vectors.cpp)
-target_link_libraries(chihat_web_vectors PRIVATE chihat::common PkgConfig::FFTW3 nlohmann_json::nlohmann_json
+target_link_libraries(chihat_web_vectors PRIVATE chihat::common chihat::wire chihat::proto PkgConfig::FFTW3 nlohmann_json::nlohmann_json
                                                  chihat::warnings)
 set(vectors_dir ${CMAKE_BINARY_DIR}/web-vectors)
 add_test(NAME web.vectors COMMAND chihat_web_vectors ${PROJECT_SOURCE_DIR}/tests/data/reference/knight-1k.ply

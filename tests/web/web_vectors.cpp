@@ -1,6 +1,7 @@
 // web_vectors: writes the reference vectors the web viewer's JS units are tested against
 // (web/test/*.test.js): band payloads in every encoding with the values the C++ codec decodes,
-// payloads the C++ decoder refuses with its messages, 1D transforms by FFTW, and sampled fields
+// payloads the C++ decoder refuses with its messages, whole chihat.v1 messages as proto/wire
+// serializes them (a Band in each encoding, a frustum StreamRequest), 1D transforms by FFTW, and sampled fields
 // and isosurfaces of a real solid by common/recon (FFTW's c2r). Usage: web_vectors MESH OUT_DIR
 // Writes OUT_DIR/vectors.json and the fields as raw little-endian binary64 (OUT_DIR/field-*.f64).
 
@@ -20,6 +21,9 @@
 #include "chihat/bands/model_bands.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/recon/reconstruct.hpp"
+#include "chihat/v1/chihat.pb.h"
+#include "chihat/wire/band.hpp"
+#include "chihat/wire/selection.hpp"
 
 namespace {
 
@@ -114,6 +118,44 @@ int main(int argc, char** argv) {
     negative_scale[7] = static_cast<char>(negative_scale[7] | '\x80');
     ok = ok && refuse(1, BandEncoding::kQuantized16, negative_scale, values.size());
     if (!ok) return fail("a corrupt payload was accepted by the C++ decoder");
+  }
+
+  // ServerMessage{Band} in every encoding as the server fills it (proto/wire), and the
+  // ClientMessage a viewer sends for a frustum stream, with the fields it was made from.
+  doc["wire_bands"] = json::array();
+  for (const BandEncoding e : kBandEncodings) {
+    BandValues band{5, bands->bands[5]};
+    v1::ServerMessage message;
+    if (auto ok = wire::fill_band(band, e, "knight-1k", "", 3, *message.mutable_band()); !ok) return fail(ok.error().message);
+    auto decoded = decode_band(message.band().payload(), e, 5);
+    if (!decoded) return fail(decoded.error().message);
+    doc["wire_bands"].push_back({{"encoding", wire_encoding(e)}, {"message", hex(message.SerializeAsString())},
+                                 {"values", flat(*decoded)}, {"scale", message.band().scale()}});
+  }
+  {
+    FrustumSelection f;
+    f.eye = {0.25, -1.5, 3.75};
+    f.direction = {-0.1, 0.4, -0.9};
+    f.up = {0.25, 1, 0.5};  // every field non-zero: protobufjs writes a 0 it was given, C++ omits it
+    f.fov_y_degrees = 45;
+    f.aspect = 1.5;
+    f.near = 0.125;
+    f.far = 9.5;
+    v1::ClientMessage message;
+    v1::StreamRequest& request = *message.mutable_stream_request();
+    request.set_stream_id(7);
+    request.set_model_id("knight-1k");
+    request.set_first_band(2);  // non-zero, as every field here (see up below)
+    request.set_last_band(12);
+    request.set_encoding(v1::ENCODING_QUANTIZED16);
+    wire::to_proto(Selection::frustum(f), *request.mutable_selection());
+    const auto v = [](Vec3 p) { return json{{"x", p.x}, {"y", p.y}, {"z", p.z}}; };
+    doc["wire_request"] = {
+        {"message", hex(message.SerializeAsString())},
+        {"fields", {{"streamId", 7}, {"modelId", "knight-1k"}, {"firstBand", 2}, {"lastBand", 12}, {"encoding", 3},
+                    {"selection", {{"frustum", {{"eye", v(f.eye)}, {"direction", v(f.direction)}, {"up", v(f.up)},
+                                                {"verticalFovDegrees", f.fov_y_degrees}, {"aspect", f.aspect},
+                                                {"nearPlane", f.near}, {"farPlane", f.far}}}}}}}};
   }
 
   // FFTW's backward 1D transform (exp(+2πi jk/n), unnormalized) of random data.
