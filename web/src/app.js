@@ -87,6 +87,7 @@ let socket = null;
 let worker = null;
 let renderer, scene, camera, controls, mesh = null;
 let mode = 'whole';
+let timingWaiters = [];  // resolvers of timeLevel(), in the order asked (the worker answers in order)
 let lastChange = 0, requestedPose = null, urlPose = null;
 
 async function loadProto() {
@@ -237,7 +238,8 @@ function onLevel(level) {
   state.triangles = level.triangles;
   if (state.firstLevelSeconds === null) state.firstLevelSeconds = (performance.now() - state.requestedAt) / 1000;
   state.levels.push({ band: level.band, grid: level.grid, triangles: level.triangles, seconds: level.seconds,
-                      totalSeconds: level.totalSeconds, generation: level.generation });
+                      totalSeconds: level.totalSeconds, generation: level.generation,
+                      sinceRequestSeconds: (performance.now() - state.requestedAt) / 1000 });
   const s = level.seconds;
   document.getElementById('level').textContent =
     `level: band ${level.band}, grid ${level.grid}³, ${level.triangles.toLocaleString('en')} triangles\n` +
@@ -390,6 +392,7 @@ async function showViewer(id) {
   worker = new Worker('/web/lod_worker.js', { type: 'module' });
   worker.onmessage = (event) => {
     if (event.data.type === 'level') onLevel(event.data);
+    else if (event.data.type === 'timing') timingWaiters.shift()?.(event.data);
     else if (event.data.type === 'error') showError(event.data.message);
   };
   worker.onerror = (event) => showError(`the reconstruction worker failed: ${event.message}`);
@@ -428,6 +431,12 @@ window.chihatViewer = {
   levels: () => state.levels,
   figures: () => ({ firstLevelSeconds: state.firstLevelSeconds, bytes: state.bytes, bands: state.received.filter(Boolean).length }),
   coverage,
+  // Reconstructs `band` (its bands received) `repeat` times in the worker, resolving to the best
+  // time of each stage in seconds: the figure docs/web-viewer.md sets beside recon_bench.
+  timeLevel: (band, repeat = 3) => new Promise((resolve) => {
+    timingWaiters.push(resolve);
+    worker.postMessage({ type: 'time', band, repeat });
+  }),
   setBand: (band) => { document.getElementById('band').value = String(band); setTarget(band); },
   setMode: (m) => { const s = document.getElementById('mode'); s.value = m; s.dispatchEvent(new Event('change')); },
   // Orbits the camera about its target by `radians` of azimuth and scales its distance by

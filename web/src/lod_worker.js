@@ -5,6 +5,7 @@
 //   {type: 'reset', generation, frame: {centre, period}}   a new stream: forget older bands
 //   {type: 'band', generation, band, encoding, count, payload: ArrayBuffer}
 //   {type: 'want', band}                                  -1 follows the newest contiguous band
+//   {type: 'time', band, repeat}                          time a level (answered by 'timing')
 // Messages out:
 //   {type: 'level', generation, band, grid, positions, normals, indices, triangles, seconds}
 //   {type: 'error', generation, message}                  a payload that does not decode, or a
@@ -85,6 +86,18 @@ self.onmessage = (event) => {
       if (m.count !== bandSize(m.band)) throw new Error(`band ${m.band}: ${m.count} values, expected ${bandSize(m.band)}`);
       bands[m.band] = decodeBand(new Uint8Array(m.payload), m.encoding, m.count, m.band);
       schedule();
+    } else if (m.type === 'time') {
+      // Measurement (tests, docs): band m.band rebuilt m.repeat times from the bands held, not
+      // cached or shown; the best of each stage, seconds, as bench/recon_bench reports them.
+      const best = { window: Infinity, fft: Infinity, isosurface: Infinity, normals: Infinity, total: Infinity };
+      let level = null;
+      for (let r = 0; r < m.repeat; ++r) {
+        const start = performance.now();
+        level = reconstructLevel(bands, frame, m.band);
+        best.total = Math.min(best.total, (performance.now() - start) / 1000);
+        for (const k of ['window', 'fft', 'isosurface', 'normals']) best[k] = Math.min(best[k], level.seconds[k]);
+      }
+      self.postMessage({ type: 'timing', band: m.band, grid: level.grid, triangles: level.triangles, best });
     } else if (m.type === 'want') {
       wanted = m.band;
       schedule();

@@ -102,6 +102,8 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
   assert.ok(coverage4 > 0.03, `band 4 covers ${coverage4} of the canvas`);
   const shot4 = await page.locator('canvas').screenshot();
   figures.firstLevelSeconds = (await page.evaluate(() => window.chihatViewer.figures())).firstLevelSeconds;
+  // The first level with a surface (band 0 alone is a constant below 1/2: no triangles).
+  figures.firstSurface = (await page.evaluate(() => window.chihatViewer.levels())).find((l) => l.triangles > 0);
 
   await page.evaluate(() => window.chihatViewer.setBand(10));
   const s10 = await waitForBand(page, 10);
@@ -167,7 +169,7 @@ test('an unknown model shows its error', async () => {
 
 test('the figure for the docs, reconstruction times, and the server going away', async () => {
   const page = await newPage();
-  await page.goto(`${base}/view/spot-6k?band=20`);
+  await page.goto(`${base}/view/spot-6k?band=20&cam=-3.3,1.2,1.9,0,0,0`);
   await waitForBand(page, 20, 90000);
   await page.screenshot({ path: join(figuresDir, 'web-viewer.png') });
   figures.stream = await page.evaluate(() => window.chihatViewer.figures());
@@ -176,6 +178,12 @@ test('the figure for the docs, reconstruction times, and the server going away',
   for (const band of [8, 12, 16]) {
     await page.evaluate((b) => window.chihatViewer.setBand(b), band);
     await waitForBand(page, band);
+  }
+  figures.timings = [];
+  for (const band of [4, 8, 12, 16, 20]) {
+    const t = await page.evaluate((b) => window.chihatViewer.timeLevel(b, 3), band);
+    assert.ok(t.triangles > 0 && t.best.total > 0, JSON.stringify(t));
+    figures.timings.push({ band, grid: t.grid, triangles: t.triangles, ...Object.fromEntries(Object.entries(t.best).map(([k, v]) => [k, +(v * 1000).toFixed(1)])) });
   }
   const levels = await page.evaluate(() => window.chihatViewer.levels());
   figures.levels = levels.map((l) => ({ band: l.band, grid: l.grid, triangles: l.triangles, ms: Math.round(l.totalSeconds * 1000),
