@@ -260,6 +260,7 @@ int main(int argc, char** argv) {
   const std::string url =
       "http://" + (v6 ? "[" + flags.listen + "]" : flags.listen) + ":" + std::to_string(server.port());
   spdlog::info("listening on {} (WebSocket {}/v1/stream)", url, "ws" + url.substr(4));
+  if (!flags.web_root.empty()) spdlog::info("web viewer at {}/ from {}", url, flags.web_root);
   // The one line on stdout, for scripts and tests that start the server on port 0.
   std::printf("listening on %s\n", url.c_str());
   std::fflush(stdout);

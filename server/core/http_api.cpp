@@ -177,7 +177,10 @@ std::optional<Response> check_upgrade(Service& service, const Request& request) 
     return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
                           "server is shutting down");
   }
-  if (!service.websocket_origin_allowed(api::header_field(request, http::field::origin))) {
+  // The web viewer's page (http_static.cpp) is same-origin, allowed whatever --cors-origin says.
+  const std::string_view origin = api::header_field(request, http::field::origin);
+  if (!api::is_same_origin(origin, api::header_field(request, http::field::host)) &&
+      !service.websocket_origin_allowed(origin)) {
     return error_response(service, request, http::status::forbidden, error_code::kForbidden, "origin not allowed");
   }
   // Sec-WebSocket-Protocol is a comma-separated list of offers.

@@ -42,5 +42,9 @@ inline constexpr std::size_t kMaxStaticFileBytes = std::size_t{8} << 20;
 inline constexpr std::size_t kMaxStaticNameBytes = 128;  // one path segment
 inline constexpr std::size_t kMaxStaticDepth = 4;        // segments after /web/
 std::optional<Response> get_static(Service& service, const Request& request, const Target& target);
+// True when `origin` is this server as the request reached it ("http://" or "https://" + the
+// Host header): the page get_static served, whose WebSocket is then allowed without being in
+// --cors-origin. A browser sets Origin to the page's own origin, so a page elsewhere cannot pass.
+bool is_same_origin(std::string_view origin, std::string_view host);
 
 }  // namespace chihat::server::api

@@ -121,4 +121,15 @@ std::optional<Response> get_static(Service& service, const Request& request, con
   return serve_file(service, request, relative);
 }
 
+bool is_same_origin(std::string_view origin, std::string_view host) {
+  if (host.empty()) return false;
+  for (const std::string_view scheme : {std::string_view("http://"), std::string_view("https://")}) {
+    if (origin.size() == scheme.size() + host.size() && origin.substr(0, scheme.size()) == scheme &&
+        origin.substr(scheme.size()) == host) {
+      return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace chihat::server::api

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "core/http_api.hpp"
+#include "core/http_endpoints.hpp"
 #include "server_test_support.hpp"
 #include "support/temp_dir.hpp"
 
@@ -103,6 +104,27 @@ TEST_F(HttpStaticTest, RefusesTraversalEscapesHiddenFilesAndLinksOut) {
   EXPECT_EQ(get("/web/vendor").result(), http::status::not_found);  // a directory
   EXPECT_EQ(get("/web").result(), http::status::not_found);
   EXPECT_EQ(get("/web/app.js", {}, http::verb::post).result(), http::status::method_not_allowed);
+}
+
+TEST_F(HttpStaticTest, ThePagesOwnWebSocketIsAllowedAndOtherOriginsStillNeedCorsOrigin) {
+  // test_options() allows https://viewer.example only.
+  Request up{http::verb::get, "/v1/stream", 11};
+  up.set(http::field::host, "127.0.0.1:8080");
+  up.set(http::field::upgrade, "websocket");
+  up.set(http::field::sec_websocket_protocol, "chihat.v1");
+  up.set(http::field::origin, "http://127.0.0.1:8080");
+  EXPECT_FALSE(check_upgrade(*service_, up).has_value());
+  for (const char* other : {"http://127.0.0.1:8081", "http://evil.example", "http://127.0.0.1:8080.evil.example",
+                            "ftp://127.0.0.1:8080", "127.0.0.1:8080"}) {
+    up.set(http::field::origin, other);
+    const auto refused = check_upgrade(*service_, up);
+    ASSERT_TRUE(refused.has_value()) << other;
+    EXPECT_EQ(refused->result(), http::status::forbidden) << other;
+  }
+  up.set(http::field::origin, "https://viewer.example");
+  EXPECT_FALSE(check_upgrade(*service_, up).has_value());
+  EXPECT_TRUE(api::is_same_origin("https://h:1", "h:1"));
+  EXPECT_FALSE(api::is_same_origin("http://", ""));
 }
 
 TEST_F(HttpStaticTest, WithoutAWebRootThePageIsANotFound) {

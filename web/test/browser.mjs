@@ -26,7 +26,9 @@ let server, base, browser;
 function startServer() {
   return new Promise((resolve, reject) => {
     const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), '--web-root', env('CHIHAT_WEB_ROOT'),
-                                               '--rate-limit', '0', '--log-level', 'warn'], { stdio: ['ignore', 'pipe', 'inherit'] });
+                                               '--rate-limit', '0', '--log-level', 'warn',
+                                               // Another origin only: the page's own must still be let in.
+                                               '--cors-origin', 'https://elsewhere.example'], { stdio: ['ignore', 'pipe', 'inherit'] });
     let out = '';
     const timer = setTimeout(() => reject(new Error(`chihat-server printed no address in 30 s: ${out}`)), 30000);
     child.stdout.on('data', (chunk) => {
