@@ -45,17 +45,16 @@ spdlog::level::level_enum to_spdlog(LogLevel level) {
   return spdlog::level::info;
 }
 
-// The web viewer's files when --web-root is not given: those the build produced next to the
-// executable (build/web beside build/server/) or installed with it (share/chihat/web); empty
-// when neither exists, and then / answers 404.
+// The web viewer's files when --web-root is not given: ../share/chihat/web from the executable,
+// where the build assembles them (build/share/chihat/web beside build/server/) and where
+// `cmake --install` puts them (PREFIX/share/chihat/web beside PREFIX/bin); empty when that holds
+// no index.html, and then / answers 404.
 std::string default_web_root() {
   std::error_code ec;
   const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
   if (ec) return {};
-  for (const char* relative : {"../web", "../share/chihat/web"}) {
-    const std::filesystem::path dir = exe.parent_path() / relative;
-    if (std::filesystem::is_regular_file(dir / "index.html", ec)) return dir.lexically_normal().string();
-  }
+  const std::filesystem::path dir = exe.parent_path() / "../share/chihat/web";
+  if (std::filesystem::is_regular_file(dir / "index.html", ec)) return dir.lexically_normal().string();
   return {};
 }
 

@@ -1,10 +1,11 @@
-# The web viewer's files, assembled into ${CMAKE_BINARY_DIR}/web (the directory chihat-server
-# serves by default, found next to its executable): our sources from web/src, the .proto the page
+# The web viewer's files, assembled into ${CMAKE_BINARY_DIR}/share/chihat/web (the directory
+# chihat-server serves by default, ../share/chihat/web from its executable, as once installed; a
+# folder of its own so that nothing of CMake's is served): our sources from web/src, the .proto the page
 # parses at run time, and three.js / protobufjs from web/node_modules, which `scripts/setup
 # --with-web` installs from the committed package-lock.json (nothing is fetched at build or run
 # time). Without node_modules the viewer is skipped with a message.
 set(CHIHAT_WEB_MODULES ${CMAKE_CURRENT_SOURCE_DIR}/node_modules)
-set(CHIHAT_WEB_OUT ${CMAKE_BINARY_DIR}/web)
+set(CHIHAT_WEB_OUT ${CMAKE_BINARY_DIR}/share/chihat/web)
 if(NOT EXISTS ${CHIHAT_WEB_MODULES}/three/build/three.module.min.js OR
    NOT EXISTS ${CHIHAT_WEB_MODULES}/protobufjs/dist/protobuf.min.js)
   message(STATUS "web viewer: skipped, web/node_modules is missing (scripts/setup --with-web runs npm ci)")

@@ -23,9 +23,9 @@ const figures = {};
 
 let server, base, browser;
 
-function startServer() {
+function startServer(webRoot = ['--web-root', env('CHIHAT_WEB_ROOT')]) {
   return new Promise((resolve, reject) => {
-    const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), '--web-root', env('CHIHAT_WEB_ROOT'),
+    const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), ...webRoot,
                                                '--rate-limit', '0', '--log-level', 'warn',
                                                // Another origin only: the page's own must still be let in.
                                                '--cors-origin', 'https://elsewhere.example'], { stdio: ['ignore', 'pipe', 'inherit'] });
@@ -75,6 +75,26 @@ async function waitForBand(page, band, timeout = 60000) {
   assert.equal(s.band, band);
   return s;
 }
+
+test('without --web-root the server finds the files the build assembled, with ETags', async () => {
+  const { child, url } = await startServer([]);
+  try {
+    const page = await fetch(`${url}/`);
+    assert.equal(page.status, 200);
+    assert.match(page.headers.get('content-type'), /^text\/html/);
+    assert.match(await page.text(), /chihat/);
+    const script = await fetch(`${url}/web/app.js`);
+    assert.equal(script.status, 200);
+    assert.match(script.headers.get('content-type'), /^text\/javascript/);
+    const etag = script.headers.get('etag');
+    assert.ok(etag);
+    const again = await fetch(`${url}/web/app.js`, { headers: { 'If-None-Match': etag } });
+    assert.equal(again.status, 304);
+    assert.equal((await fetch(`${url}/web/..%2fCMakeCache.txt`)).status, 400);
+  } finally {
+    child.kill('SIGTERM');
+  }
+});
 
 test('the model list shows every sample with its figures and links to the viewer', async () => {
   const page = await newPage();
