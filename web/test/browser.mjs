@@ -23,9 +23,9 @@ const figures = {};
 
 let server, base, browser;
 
-function startServer(webRoot = ['--web-root', env('CHIHAT_WEB_ROOT')]) {
+function startServer(webRoot = ['--web-root', env('CHIHAT_WEB_ROOT')], extra = []) {
   return new Promise((resolve, reject) => {
-    const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), ...webRoot,
+    const child = spawn(env('CHIHAT_SERVER'), ['--port', '0', '--models', env('CHIHAT_MODELS'), ...webRoot, ...extra,
                                                '--rate-limit', '0', '--log-level', 'warn',
                                                // Another origin only: the page's own must still be let in.
                                                '--cors-origin', 'https://elsewhere.example'], { stdio: ['ignore', 'pipe', 'inherit'] });
@@ -189,10 +189,31 @@ test('an unknown model shows its error', async () => {
   await page.close();
 });
 
+test('an Error the server sends about the stream is shown: the model deleted, then more bands asked for', async () => {
+  const token = 'web-test-token';
+  const { child, url } = await startServer(undefined, ['--token', token]);
+  try {
+    const page = await newPage();
+    await page.goto(`${url}/view/plate-holes-1k?band=3`);
+    await waitForBand(page, 3);
+    const deleted = await fetch(`${url}/v1/models/plate-holes-1k`, { method: 'DELETE', headers: { Authorization: `Bearer ${token}` } });
+    assert.equal(deleted.status, 204);
+    // Bands 0..3 are in and their stream has ended: band 5 opens a continuation stream, refused.
+    await page.evaluate(() => window.chihatViewer.setBand(5));
+    await page.waitForFunction(() => window.chihatViewer.status().error !== '', null, { timeout: 15000 });
+    assert.match((await status(page)).error, /^server error \(not found\): .*plate-holes-1k/);
+    assert.equal((await status(page)).band, 3, 'the level shown stays');
+    await page.close();
+  } finally {
+    child.kill('SIGTERM');
+  }
+});
+
 test('the figure for the docs, reconstruction times, and the server going away', async () => {
   const page = await newPage();
   await page.goto(`${base}/view/spot-6k?band=20&cam=-3.3,1.2,1.9,0,0,0`);
   await waitForBand(page, 20, 90000);
+  assert.match(page.url(), /cam=-3\.30*(,|%2C)1\.20*(,|%2C)1\.90*(,|%2C)/, 'the camera of the URL is the one shown');
   await page.screenshot({ path: join(figuresDir, 'web-viewer.png') });
   figures.stream = await page.evaluate(() => window.chihatViewer.figures());
   // Levels 8, 12 and 16 from the bands already received: reconstruction alone, the figures the
