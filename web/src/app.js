@@ -35,6 +35,7 @@ const state = {
   levels: [],         // {band, grid, triangles, seconds} per level shown
   requests: [],       // every StreamRequest sent, as plain objects
   selection: null,    // the selection of this generation (null: whole model)
+  racing: new Set(),  // streams sent a cancel or an update, which may cross their end
 };
 
 function showError(message) {
@@ -133,7 +134,10 @@ function frustumSelection() {
 
 // A new generation: the bands of the old selection are dropped, 0..target requested.
 function startGeneration() {
-  if (state.streamOpen) send({ cancelStream: { streamId: state.streamId } });
+  if (state.streamOpen) {
+    send({ cancelStream: { streamId: state.streamId } });
+    state.racing.add(state.streamId);
+  }
   state.generation += 1;
   state.received = [];
   state.bytes = 0;
@@ -172,6 +176,7 @@ function setTarget(band) {
   if (band > state.requestedLast) {
     if (state.streamOpen) {
       send({ updateStreamRange: { streamId: state.streamId, lastBand: band } });
+      state.racing.add(state.streamId);
       state.requestedLast = band;
     } else {
       requestBands(state.requestedLast + 1, band);
@@ -206,13 +211,22 @@ function onServerMessage(data) {
     worker.postMessage({ type: 'band', generation: state.generation, band: band.band, encoding: band.encoding,
                          count: band.count, payload }, [payload]);
   } else if (message.kind === 'endOfStream') {
-    if (message.endOfStream.streamId === state.streamId) state.streamOpen = false;
+    if (message.endOfStream.streamId === state.streamId) {
+      state.streamOpen = false;
+      // An UpdateStreamRange that crossed the stream's end was not applied: ask for the rest.
+      const next = contiguousReceived() + 1;
+      if (!message.endOfStream.cancelled && next <= state.requestedLast) requestBands(next, state.requestedLast);
+    }
   } else if (message.kind === 'error') {
     const e = message.error;
     const codes = ['unspecified', 'invalid argument', 'I/O', 'parse', 'limit', 'invalid mesh', 'not found', 'internal',
                    'protocol', 'overloaded'];
-    const own = e.streamId === undefined || e.streamId === null || e.streamId === state.streamId;
-    if (own) {
+    const noStream = e.streamId === undefined || e.streamId === null;
+    // A cancel or an update that crossed the end of its stream: the server answers that the
+    // stream is not open (without its id); the EndOfStream already covers it.
+    const racing = noStream && e.code === 6 && /stream (\d+) is not open/.exec(e.message);
+    if (racing && state.racing.has(Number(racing[1]))) return;
+    if (noStream || e.streamId === state.streamId) {
       if (e.streamId === state.streamId) state.streamOpen = false;
       showError(`server error (${codes[e.code] ?? e.code}): ${e.message}`);
     }

@@ -151,6 +151,25 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
   await page.close();
 });
 
+test('raising the band while the stream is open extends it (UpdateStreamRange)', async () => {
+  // 32 KiB/s per stream: bands 0..12 of spot-6k (36 KB of float32) take about a second.
+  const { child, url } = await startServer(undefined, ['--max-stream-rate', '32768']);
+  try {
+    const page = await newPage();
+    await page.goto(`${url}/view/spot-6k?band=12`);
+    await page.waitForFunction(() => window.chihatViewer.figures().bands >= 2);
+    await page.evaluate(() => window.chihatViewer.setBand(16));
+    await waitForBand(page, 16);
+    const requests = await page.evaluate(() => window.chihatViewer.requests());
+    assert.equal(requests.length, 1, `one stream, extended: ${JSON.stringify(requests)}`);
+    assert.equal((await page.evaluate(() => window.chihatViewer.figures())).bands, 17);
+    assert.deepEqual(page.problems, []);
+    await page.close();
+  } finally {
+    child.kill('SIGTERM');
+  }
+});
+
 test('frustum mode requests the view, and again once a moved view settles', async () => {
   const page = await newPage();
   await page.goto(`${base}/view/bob-11k?band=8`);
