@@ -152,8 +152,9 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
 });
 
 test('raising the band while the stream is open extends it (UpdateStreamRange)', async () => {
-  // 32 KiB/s per stream: bands 0..12 of spot-6k (36 KB of float32) take about a second.
-  const { child, url } = await startServer(undefined, ['--max-stream-rate', '32768']);
+  // 16 KiB/s per stream: bands 0..12 of spot-6k (36 KB of float32) take about 2 s, time enough
+  // to raise the band before the stream ends, on a loaded machine too.
+  const { child, url } = await startServer(undefined, ['--max-stream-rate', '16384']);
   try {
     const page = await newPage();
     await page.goto(`${url}/view/spot-6k?band=12`);
