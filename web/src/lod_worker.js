@@ -17,7 +17,10 @@ import { bandSize } from './bands.js';
 import { decodeBand } from './codec.js';
 import { reconstructLevel } from './recon.js';
 
-const MAX_CACHED_LEVELS = 12;  // levels kept per generation for the band slider
+// Levels kept per generation for the band slider: at most 12, and at most 128 MiB of vertex and
+// index data (a band-48 level is ~20 MB), the oldest dropped first.
+const MAX_CACHED_LEVELS = 12;
+const MAX_CACHED_BYTES = 128 * 1024 * 1024;
 
 let generation = -1;
 let frame = null;
@@ -55,7 +58,14 @@ function build() {
   const level = reconstructLevel(bands, frame, band);
   const message = { type: 'level', generation, ...level, totalSeconds: (performance.now() - start) / 1000 };
   levels.set(band, copy(message));
-  if (levels.size > MAX_CACHED_LEVELS) levels.delete(levels.keys().next().value);
+  const bytes = (l) => l.positions.byteLength + l.normals.byteLength + l.indices.byteLength;
+  let total = 0;
+  for (const l of levels.values()) total += bytes(l);
+  while (levels.size > 1 && (levels.size > MAX_CACHED_LEVELS || total > MAX_CACHED_BYTES)) {
+    const oldest = levels.keys().next().value;
+    total -= bytes(levels.get(oldest));
+    levels.delete(oldest);
+  }
   post(message);
 }
 
