@@ -41,6 +41,7 @@ Response route(Service& service, const Request& request, const Target& target) {
     r.set(http::field::cache_control, "no-store");
     return r;
   }
+  if (auto page = get_static(service, request, target)) return std::move(*page);  // the web viewer
   if (s.size() < 2 || s[0] != "v1") {
     return error_response(service, request, http::status::not_found, error_code::kNotFound, "no such endpoint");
   }
@@ -225,7 +226,10 @@ std::optional<Response> check_upgrade(Service& service, const Request& request) 
     return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
                           "server is shutting down");
   }
-  if (!service.websocket_origin_allowed(api::header_field(request, http::field::origin))) {
+  // The web viewer's page (http_static.cpp) is same-origin, allowed whatever --cors-origin says.
+  const std::string_view origin = api::header_field(request, http::field::origin);
+  if (!api::is_same_origin(origin, api::header_field(request, http::field::host)) &&
+      !service.websocket_origin_allowed(origin)) {
     return error_response(service, request, http::status::forbidden, error_code::kForbidden, "origin not allowed");
   }
   // Sec-WebSocket-Protocol is a comma-separated list of offers.
