@@ -26,6 +26,9 @@ Result<bool> check_spectrum_input(const TriangleMesh& mesh, int K, const Spectru
       !(options.sigma <= 4)) {
     return make_error(ErrorCode::kInvalidArgument, "spectrum: tolerance must be > 0, sigma in [1.25, 4]");
   }
+  if (!(options.reference_volume >= 0) || !std::isfinite(options.reference_volume)) {
+    return make_error(ErrorCode::kInvalidArgument, "spectrum: reference_volume must be finite and >= 0");
+  }
   if (mesh.triangles.empty()) return make_error(ErrorCode::kInvalidMesh, "spectrum: mesh has no triangles");
   if (mesh.triangles.size() > std::numeric_limits<std::uint32_t>::max() / 2) {
     return make_error(ErrorCode::kLimit, "spectrum: too many triangles");
@@ -62,6 +65,11 @@ Result<bool> SpectrumRun::measure_mesh() {
   nufft_mass_ = std::sqrt(3.0) * area_;
   stats_.volume = volume_;
   stats_.area = area_;
+  // A part of a mesh (reference_volume set) may bound no volume; its budget is the whole's.
+  if (options_.reference_volume > 0) {
+    V_ = options_.reference_volume;
+    return true;
+  }
   if (!(std::abs(volume_) > 0)) return make_error(ErrorCode::kInvalidMesh, "spectrum: the mesh bounds no volume");
   V_ = std::abs(volume_);
   return true;
@@ -266,8 +274,10 @@ double SpectrumRun::low_cost(double r, LowMethod* method) const {
   const double points = band_points(band);
   double best = points * (modes * SpectrumEngine::kLowNsPerPointMode + SpectrumEngine::kPointNs);
   LowMethod m = LowMethod::kDirect;
+  // Not for a part of a mesh: the fan's share of a part differs from the surface form's, and the
+  // parts' sum is right only if every part uses the same form for a mode.
   const double exact = static_cast<double>(T_) * modes * SpectrumEngine::kExactNsPerPair;
-  if (exact < best) best = exact, m = LowMethod::kExact;
+  if (exact < best && !(options_.reference_volume > 0)) best = exact, m = LowMethod::kExact;
   if (depth_ == 0 && band >= 3 && band < K_) {
     const int nb_cells = nufft::fine_grid_size(2 * band + 1, options_.sigma, nufft::kMaxWidth);
     const double cells = std::pow(static_cast<double>(nb_cells), 3);

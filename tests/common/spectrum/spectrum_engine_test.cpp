@@ -336,6 +336,64 @@ TEST(SpectrumEngine, RejectsBadInput) {
   EXPECT_NEAR(zero->values[0].real(), 1 / (l * l * l), 1e-17);
 }
 
+TEST(SpectrumEngine, PartsInTheWholeFrameSumToTheWhole) {
+  // chihat-fill's split: contiguous thirds of the knight's triangles (open surfaces), each in the
+  // whole knight's frame with a third of its volume as reference; their sum must be the knight's
+  // spectrum within the tolerance, the low band and k = 0 included.
+  auto mesh = read_mesh(test::data_dir() / "reference" / "knight-1k.ply");
+  ASSERT_TRUE(mesh) << mesh.error().message;
+  auto frame = ModelFrame::around(bounding_box(*mesh));
+  ASSERT_TRUE(frame);
+  const int K = 16, parts = 3;
+  SpectrumStats whole_stats;
+  ASSERT_TRUE(SpectrumEngine(quick()).coefficients(*mesh, *frame, 0, &whole_stats));
+  const double volume = std::abs(whole_stats.volume);
+  SpectrumOptions options = quick();
+  options.reference_volume = volume / parts;
+  const SpectrumEngine engine(options);
+  CoefficientGrid sum;
+  const std::size_t T = mesh->triangles.size();
+  for (int p = 0; p < parts; ++p) {
+    TriangleMesh part;
+    part.vertices = mesh->vertices;
+    part.triangles.assign(mesh->triangles.begin() + static_cast<std::ptrdiff_t>(T * p / parts),
+                          mesh->triangles.begin() + static_cast<std::ptrdiff_t>(T * (p + 1) / parts));
+    SpectrumStats stats;
+    auto grid = engine.coefficients(part, *frame, K, &stats);
+    ASSERT_TRUE(grid) << grid.error().message;
+    EXPECT_FALSE(stats.low_band_exact) << "part " << p << ": the fan's share is not the surface form's";
+    if (p == 0) {
+      sum = std::move(*grid);
+    } else {
+      for (std::size_t i = 0; i < sum.values.size(); ++i) sum.values[i] += grid->values[i];
+    }
+  }
+  const double err = max_error(sum, *mesh, *frame, sampled_wavenumbers(K, 400, 3, 5), volume);
+  std::printf("[          ] knight-1k in %d parts, K=%d: max |ΔF|/V of the sum = %.2e\n", parts, K, err);
+  EXPECT_LE(err, 1e-12);
+  const double l = frame->period();
+  EXPECT_NEAR(sum.at({0, 0, 0}).real(), whole_stats.volume / (l * l * l), 1e-15 * volume / (l * l * l));
+}
+
+TEST(SpectrumEngine, ZeroVolumePartNeedsAReferenceVolume) {
+  // A square through the frame centre: its fan from the centre is flat, so it bounds no volume.
+  TriangleMesh square;
+  square.vertices = {{-1, -1, 0}, {1, -1, 0}, {1, 1, 0}, {-1, 1, 0}};
+  square.triangles = {{0, 1, 2}, {0, 2, 3}};
+  auto frame = ModelFrame::from({0, 0, 0}, 4);
+  ASSERT_TRUE(frame);
+  auto refused = SpectrumEngine(quick()).coefficients(square, *frame, 4);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().code, ErrorCode::kInvalidMesh);
+  SpectrumOptions options = quick();
+  options.reference_volume = 1;
+  auto share = SpectrumEngine(options).coefficients(square, *frame, 4);
+  ASSERT_TRUE(share) << share.error().message;
+  EXPECT_EQ(share->at({0, 0, 0}), std::complex<double>(0));
+  options.reference_volume = -1;
+  EXPECT_FALSE(SpectrumEngine(options).coefficients(square, *frame, 4));
+}
+
 TEST(SpectrumEngine, CostModelPrefersTheExactEngineForFewCoefficients) {
   auto mesh = read_mesh(test::data_dir() / "reference" / "knight-1k.ply");
   ASSERT_TRUE(mesh);

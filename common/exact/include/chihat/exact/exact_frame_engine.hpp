@@ -15,7 +15,10 @@
 //
 // Only for closed meshes (the divergence theorem needs a closed surface, which may be
 // self-intersecting or non-manifold): a selection is closed first by cone triangles from the
-// frame centre (close_selection, selection.hpp); edits use ExactTransform.
+// frame centre (close_selection, selection.hpp); edits use ExactTransform. A part of a closed
+// mesh's triangles in the whole mesh's frame gives that part's share instead (chihat-fill): the
+// shares of a partition sum to the whole's values, since a wavenumber takes the same formula (fan
+// or surface form, by |k|² alone) for every triangle.
 //
 // Accuracy: within a few 1e-15·V of the fan on the reference meshes (tests: <= 1e-13·V/L³ per
 // coefficient). Memory: ~110 bytes per triangle plus the fan's copy of the mesh. Speed: 2-4 ns

@@ -23,7 +23,8 @@
 //     over a rule tuned to k_low, the exact engine, or this engine on the small band |k|∞ <= k_low;
 //     k = 0 is the volume. The kernel width is chosen with the low band's cost by a cost model.
 //
-// Tolerance: max_k |c_k − c_k,exact| <= tolerance · V / L³ (V = |volume|), i.e. |ΔF| <= tolerance·V.
+// Tolerance: max_k |c_k − c_k,exact| <= tolerance · V / L³ (V = |volume|, or
+// SpectrumOptions::reference_volume for a part of a mesh), i.e. |ΔF| <= tolerance·V.
 // The budget: the NUFFT gets 1/2 for the modes it serves, then whatever its chosen width leaves
 // unused goes to the quadrature (at least 1/4); the low band's modes get their own budget.
 // Each part uses a measured error model (docs/spectrum-engine.md).
@@ -63,6 +64,14 @@ struct SpectrumOptions {
   // of the same K skips their first-touch page faults (~0.12 s at K = 64), at the price of up to
   // two grids (0.5 GB at K = 64) staying allocated after a call.
   bool keep_fine_grids = true;
+  // The volume V the tolerance is relative to, mesh units³; 0: the input's own |volume|. When
+  // set (> 0), the input may be a part of a closed mesh (an open surface, even of zero volume) and
+  // the result is that part's share in `frame`: the surface form of its triangles for k ≠ 0
+  // (never the fan: the two agree only summed over a closed surface), its fan volume from the
+  // frame centre at k = 0. The shares of a partition, each computed in the whole mesh's frame,
+  // sum to the whole's coefficients; each share is within tolerance·reference_volume/L³ (give
+  // each of P parts V_whole/P to keep the sum within tolerance·V_whole/L³). Used by chihat-fill.
+  double reference_volume = 0;
 };
 
 // (2K + 1)³ values c_k for |k|∞ <= K, k = (k_x, k_y, k_z), stored at
@@ -116,7 +125,8 @@ class SpectrumEngine {
   const SpectrumOptions& options() const { return options_; }
 
   // All c_k with |k|∞ <= K. Errors: kInvalidArgument (K outside 0..kMaxBand, bad indices,
-  // non-finite vertices, bad options), kInvalidMesh (zero volume), kLimit (memory).
+  // non-finite vertices, bad options), kInvalidMesh (zero volume, unless reference_volume is
+  // set), kLimit (memory).
   // Complexity: O(T + M·w³ + n³ log n + T_low·k_low³); M ≈ T·(points per triangle), see the docs.
   Result<CoefficientGrid> coefficients(const TriangleMesh& mesh, const ModelFrame& frame, int K,
                                        SpectrumStats* stats = nullptr) const;
