@@ -8,5 +8,6 @@ chihat_core_library(store
   src/planner_derivation.cpp
   src/band_planner.cpp
   src/model_edit.cpp
+  src/whole_model.cpp
   PUBLIC chihat::bands chihat::spectrum
 )

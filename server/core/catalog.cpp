@@ -4,8 +4,8 @@
 #include <system_error>
 #include <utility>
 
-#include "chihat/mesh/content_hash.hpp"
 #include "chihat/mesh/mesh_io.hpp"
+#include "chihat/store/whole_model.hpp"
 #include "core/limits.hpp"
 
 namespace chihat::server {
@@ -26,15 +26,15 @@ int BandAvailability::available() const {
   return available_;
 }
 
-ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const TriangleMesh> mesh,
-                    const ModelStats& stats, const ModelFrame& frame, CoefficientCache& cache, int max_band) {
-  // The source is built by hand rather than with make_model_source: the content hash is
-  // computed once here and every selection source later reuses it instead of hashing again.
-  ModelSource source{mesh, content_hash(*mesh), frame, nullptr, "all"};
+namespace {
+
+ModelPtr make_model_from(std::string id, std::string name, ModelSource source, const ModelStats& stats,
+                         CoefficientCache& cache, int max_band) {
+  std::shared_ptr<const TriangleMesh> mesh = source.mesh;
   auto model = std::make_shared<Model>(Model{std::move(id), std::move(name), std::move(mesh), stats, std::move(source),
                                              std::make_shared<BandAvailability>(max_band)});
-  // Bands left on disk by an earlier run (or stored by an edit) count as available. The probe
-  // stops at the first gap: availability means a prefix.
+  // Bands left on disk by an earlier run (or stored by an edit, or filled by chihat-fill) count
+  // as available. The probe stops at the first gap: availability means a prefix.
   const ModelKey key = model_key(model->source);
   for (int b = 0; b <= max_band; ++b) {
     if (!cache.find(key, b)) break;
@@ -43,13 +43,20 @@ ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const Tria
   return model;
 }
 
+}  // namespace
+
+ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const TriangleMesh> mesh,
+                    const ModelStats& stats, const ModelFrame& frame, CoefficientCache& cache, int max_band) {
+  return make_model_from(std::move(id), std::move(name), whole_model_source(std::move(mesh), frame), stats, cache,
+                         max_band);
+}
+
 Result<ModelPtr> make_model(std::string id, std::string name, SolidMesh solid, CoefficientCache& cache,
                             int max_band) {
   const ModelStats stats{solid.report.triangles, solid.report.vertices, solid.report.volume, solid.report.bbox};
-  auto frame = ModelFrame::around(solid.report.bbox);
-  if (!frame) return frame.error();
-  auto mesh = std::make_shared<const TriangleMesh>(std::move(solid.mesh));
-  return make_model(std::move(id), std::move(name), std::move(mesh), stats, *frame, cache, max_band);
+  auto source = whole_model_source(std::move(solid));
+  if (!source) return source.error();
+  return make_model_from(std::move(id), std::move(name), std::move(*source), stats, cache, max_band);
 }
 
 ModelPtr ModelCatalog::find(std::string_view id) const {
