@@ -3,7 +3,8 @@
 #       base <- mesh <- exact <- {spectrum, bands} <- {recon, store}
 #     (spectrum and bands are siblings, recon and store are siblings: neither of a pair includes
 #     the other, and bands does not include spectrum);
-#   - common/ includes anything of the network side (server, client, proto, Asio, Beast);
+#   - common/ includes anything of the network side (server, client, proto, Asio, Beast) or MPI
+#     (mpi.h: only server/fill/ runs on MPI);
 #   - server/ includes client/ headers, or client/ includes server/ headers.
 # Run by ctest (LayeringCheck.IncludeOrder): cmake -DROOT=<repo> -P check_include_order.cmake
 # (LayeringCheck.CatchesUpwardInclude runs it on the fixture tree upward_include/, which must fail).
@@ -45,7 +46,7 @@ function(scan_file file folder)
     else()
       # common/<folder>
       if(target MATCHES "^chihat/(client|server|v1|wire)/" OR target MATCHES "^(core|net)/" OR
-         target MATCHES "^boost/(asio|beast)" OR target MATCHES "\\.pb\\.h$")
+         target MATCHES "^boost/(asio|beast)" OR target MATCHES "\\.pb\\.h$" OR target STREQUAL "mpi.h")
         set(bad "common/ includes the network side")
       elseif(target MATCHES "^chihat/([a-z_]+)/")
         set(dep "${CMAKE_MATCH_1}")
