@@ -47,3 +47,4 @@ target_link_libraries(chihat-server PRIVATE chihat::server_net chihat::server_co
                                             chihat::warnings)
 target_compile_definitions(chihat-server PRIVATE CHIHAT_VERSION="${PROJECT_VERSION}")
 install(TARGETS chihat-server RUNTIME DESTINATION bin)
+add_subdirectory(fill)
