@@ -36,3 +36,33 @@ add_dependencies(chihat_fault_tests chihat-server)
 # One label, server-fault: ctest -L takes a regex, so -L server and -L fault both select these
 # (a list "server;fault" is split by gtest_discover_tests's PROPERTIES and labelled nothing).
 gtest_discover_tests(chihat_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS server-fault)
+
+# chihat_fill_tests (server/fill/, built when MPI is found): FillPlan.* in process, FillMpi.*
+# running chihat-fill alone and under mpirun -np 2 / -np 3 --oversubscribe (~25 s in all). CI
+# runs as root, which OpenMPI refuses without the two OMPI_ALLOW_RUN_AS_ROOT variables. Under
+# CHIHAT_SANITIZE the FillMpi tests are not registered: OpenMPI's own allocations (never freed
+# at MPI_Finalize) make LeakSanitizer fail every chihat-fill run.
+if(TARGET chihat-fill)
+  add_executable(chihat_fill_tests fill_test.cpp)
+  target_link_libraries(chihat_fill_tests PRIVATE chihat::fill_plan chihat::proto chihat::wire Boost::headers
+                                                  Threads::Threads nlohmann_json::nlohmann_json GTest::gtest
+                                                  GTest::gtest_main chihat::test_support chihat::warnings)
+  target_include_directories(chihat_fill_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_definitions(chihat_fill_tests PRIVATE
+    CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    CHIHAT_FILL_PATH="$<TARGET_FILE:chihat-fill>"
+    CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>"
+    CHIHAT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+  add_dependencies(chihat_fill_tests chihat-fill chihat-server)
+  add_test(NAME FillPlan COMMAND chihat_fill_tests --gtest_filter=FillPlan.*)
+  set_tests_properties(FillPlan PROPERTIES TIMEOUT 120 LABELS server)
+  if(MPIEXEC_EXECUTABLE AND NOT CHIHAT_SANITIZE)
+    foreach(name TwoRanksSpectrumMatchesOneProcess TwoRanksExactMatchesOneProcess
+                 ThreeRanksOversubscribedMatchOneProcess ServerServesTheFilledBandsFromDisk
+                 ClearErrorsAloneAndUnderMpirun)
+      add_test(NAME FillMpi.${name} COMMAND chihat_fill_tests --gtest_filter=FillMpi.${name})
+      set_tests_properties(FillMpi.${name} PROPERTIES TIMEOUT 180 LABELS server
+        ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+    endforeach()
+  endif()
+endif()
