@@ -71,7 +71,8 @@ FillEngine choose_engine(const TriangleMesh& part, const ModelFrame& frame, int 
 
 Result<std::vector<std::complex<double>>> partial_bands(const TriangleMesh& part, const ModelFrame& frame,
                                                         int max_band, FillEngine engine, double whole_volume,
-                                                        int parts, const FillOptions& options) {
+                                                        int parts, const FillOptions& options,
+                                                        SpectrumStats* stats) {
   if (max_band < 0 || max_band > kMaxSupportedBand) {
     return make_error(ErrorCode::kInvalidArgument, "fill: band " + std::to_string(max_band) + " outside 0.." +
                                                        std::to_string(kMaxSupportedBand));
@@ -88,7 +89,7 @@ Result<std::vector<std::complex<double>>> partial_bands(const TriangleMesh& part
     return exact.coefficients(ks, {.threads = options.threads});
   }
   const SpectrumEngine spectrum(spectrum_options(options, whole_volume / parts));
-  auto grid = spectrum.coefficients(part, frame, max_band);
+  auto grid = spectrum.coefficients(part, frame, max_band, stats);
   if (!grid) return grid.error();
   std::vector<std::complex<double>> out;
   out.reserve(ks.size());

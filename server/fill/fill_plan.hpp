@@ -62,9 +62,11 @@ FillEngine choose_engine(const TriangleMesh& part, const ModelFrame& frame, int 
 // (band_wavenumbers(0), then 1, ...: cumulative_size(max_band) values). whole_volume (|V| of
 // the whole model, mesh units³) and parts (P) give the spectrum its budget, V/P per part, so
 // the sum of P parts is within tolerance·V/L³. Errors: the engine's (kLimit for memory, say).
-// O(t·C) exact, O(t + n³ log n) spectrum (spectrum_engine.hpp).
+// O(t·C) exact, O(t + n³ log n) spectrum (spectrum_engine.hpp). `stats`, when given, receives
+// the spectrum's stage timings (left untouched by the exact engine).
 Result<std::vector<std::complex<double>>> partial_bands(const TriangleMesh& part, const ModelFrame& frame,
                                                         int max_band, FillEngine engine, double whole_volume,
-                                                        int parts, const FillOptions& options);
+                                                        int parts, const FillOptions& options,
+                                                        SpectrumStats* stats = nullptr);
 
 }  // namespace chihat::fill

@@ -200,8 +200,9 @@ int run(const Flags& flags, const Rank& me) {
   // Stage 3: this rank's partial bands 0..B.
   const double t_compute = me.seconds();
   std::vector<std::complex<double>> partial;
+  SpectrumStats spectrum_stats;
   try {
-    auto computed = partial_bands(part, source->frame, B, engine, volume, P, options);
+    auto computed = partial_bands(part, source->frame, B, engine, volume, P, options, &spectrum_stats);
     if (!computed) {
       error = computed.error().message;
     } else {
@@ -211,7 +212,17 @@ int run(const Flags& flags, const Rank& me) {
     error = "out of memory computing bands 0.." + std::to_string(B) + " of " + std::to_string(range.size()) +
             " triangles";
   }
-  if (error.empty()) me.say("computed the partial bands 0..%d (%s) in %.2f s", B, to_string(engine), me.seconds() - t_compute);
+  if (error.empty()) {
+    me.say("computed the partial bands 0..%d (%s) in %.2f s", B, to_string(engine), me.seconds() - t_compute);
+    if (engine == FillEngine::kSpectrum) {
+      me.say("spectrum K = %d: grid n = %d (%.0f MB), %zu points, w = %d; setup %.2f s, plan %.2f s, spread %.2f s, "
+             "FFT %.2f s, low band %.2f s, assembly %.2f s",
+             spectrum_stats.K, spectrum_stats.fine_grid, static_cast<double>(spectrum_stats.grid_bytes) / 1e6,
+             spectrum_stats.points, spectrum_stats.width, spectrum_stats.seconds_setup, spectrum_stats.seconds_plan,
+             spectrum_stats.seconds_spread, spectrum_stats.seconds_fft, spectrum_stats.seconds_low,
+             spectrum_stats.seconds_assemble);
+    }
+  }
   if (!me.all_ok("compute", error)) return kExitFailed;
 
   // Stage 4: one reduction; rank q receives the sums of its bands owners[q]..owners[q+1]−1.
