@@ -59,7 +59,7 @@ if(TARGET chihat-fill)
   if(MPIEXEC_EXECUTABLE AND NOT CHIHAT_SANITIZE)
     foreach(name TwoRanksSpectrumMatchesOneProcess TwoRanksExactMatchesOneProcess
                  ThreeRanksOversubscribedMatchOneProcess ServerServesTheFilledBandsFromDisk
-                 ClearErrorsAloneAndUnderMpirun)
+                 ARankKilledDuringTheComputationFailsTheJobAndWritesNothing ClearErrorsAloneAndUnderMpirun)
       add_test(NAME FillMpi.${name} COMMAND chihat_fill_tests --gtest_filter=FillMpi.${name})
       set_tests_properties(FillMpi.${name} PROPERTIES TIMEOUT 180 LABELS server
         ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")

@@ -4,6 +4,9 @@
 // (compute_bands, the server's engine) within 1e-12·V/L³, the spectrum's tolerance.
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/types.h>
+
 #include <chrono>
 #include <complex>
 #include <cstdlib>
@@ -224,6 +227,57 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   EXPECT_GE(metric(metrics, "chihat_cache_disk_hits_total").value_or(-1), B + 1) << metrics;
   EXPECT_EQ(metric(metrics, "chihat_cache_misses_total").value_or(-1), 0) << metrics;
   EXPECT_EQ(server.terminate(), 0);
+}
+
+// The pids of the processes whose parent is `parent` and whose command name is `name`.
+std::vector<pid_t> children_named(pid_t parent, const std::string& name) {
+  std::vector<pid_t> out;
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string pid = entry.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream stat(entry.path() / "stat");
+    std::string line;
+    if (!std::getline(stat, line)) continue;
+    // "pid (comm) state ppid ...": comm may hold spaces, so split at the last ')'.
+    const auto open = line.find('('), close = line.rfind(')');
+    if (open == std::string::npos || close == std::string::npos) continue;
+    std::istringstream rest(line.substr(close + 2));
+    char state = 0;
+    long ppid = 0;
+    rest >> state >> ppid;
+    if (ppid == parent && line.substr(open + 1, close - open - 1) == name) out.push_back(std::stoi(pid));
+  }
+  return out;
+}
+
+TEST(FillMpi, ARankKilledDuringTheComputationFailsTheJobAndWritesNothing) {
+  test::TempDir dir;
+  const fs::path cache = dir.path() / "cache";
+  test::SpawnOptions options;
+  options.stderr_on_stdout = true;
+  test::ChildProcess job({CHIHAT_MPIEXEC, "-np", "2", CHIHAT_FILL_PATH,
+                          repository_mesh("samples", "bob-11k.ply").string(), "--to", "64", "--engine", "spectrum",
+                          "--cache-dir", cache.string()},
+                         options);
+  ASSERT_TRUE(job.running());
+  // The engine line comes after the inputs were checked, before the partial bands are computed.
+  bool computing = false;
+  while (auto line = job.read_line(std::chrono::seconds(60))) {
+    if (line->find("engine: spectrum") != std::string::npos) {
+      computing = true;
+      break;
+    }
+  }
+  ASSERT_TRUE(computing) << job.output();
+  std::vector<pid_t> ranks = children_named(job.pid(), "chihat-fill");
+  ASSERT_EQ(ranks.size(), 2u) << job.output();
+  ::kill(ranks[1], SIGKILL);
+  const int code = job.collect_until_exit(std::chrono::seconds(60));
+  EXPECT_NE(code, 0) << job.output();
+  EXPECT_NE(job.output().find("signal 9"), std::string::npos) << job.output();
+  std::size_t bands = 0;
+  for (const auto& entry : fs::directory_iterator(cache)) bands += entry.path().extension() == ".chb" ? 1 : 0;
+  EXPECT_EQ(bands, 0u) << "a band was written although a rank died before the reduction";
 }
 
 TEST(FillMpi, ClearErrorsAloneAndUnderMpirun) {
