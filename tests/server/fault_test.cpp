@@ -49,6 +49,7 @@
 #include "chihat/wire/wire.hpp"
 #include "net_test_client.hpp"
 #include "support/child_process.hpp"
+#include "support/metrics_text.hpp"
 #include "support/temp_dir.hpp"
 #include "support/test_support.hpp"
 
@@ -66,14 +67,7 @@ std::string http_get(std::uint16_t port, const std::string& target) {
   return http_request(port, http::verb::get, target).response.body();
 }
 
-// The value of an unlabelled metric in Prometheus text; nullopt when absent.
-std::optional<double> metric(const std::string& text, const std::string& name) {
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind(name + " ", 0) == 0) return std::stod(line.substr(name.size() + 1));
-  }
-  return std::nullopt;
-}
+using chihat::test::metric;
 
 std::string read_text(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

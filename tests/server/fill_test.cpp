@@ -26,6 +26,7 @@
 #include "chihat/store/whole_model.hpp"
 #include "fill/fill_plan.hpp"
 #include "support/child_process.hpp"
+#include "support/metrics_text.hpp"
 #include "support/temp_dir.hpp"
 #include "support/ws_test_client.hpp"
 
@@ -182,14 +183,6 @@ TEST(FillMpi, ThreeRanksOversubscribedMatchOneProcess) {
   expect_band_file_matches(3, true, repository_mesh("tests/data/reference", "knight-1k.ply"), 8, "exact");
 }
 
-std::optional<double> metric(const std::string& text, const std::string& name) {
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind(name + " ", 0) == 0) return std::stod(line.substr(name.size() + 1));
-  }
-  return std::nullopt;
-}
-
 TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   // mpirun -np 2 chihat-fill into a cache directory, then the real chihat-server on it: every
   // band comes from disk (no computation), equal to one process's exact bands.
@@ -224,8 +217,8 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   const double err = max_difference(served, exact_bands(m, B), m.solid.report.volume, m.frame.period());
   EXPECT_LE(err, 1e-12);
   const std::string metrics = test::http_request(port, test::http::verb::get, "/metrics").response.body();
-  EXPECT_GE(metric(metrics, "chihat_cache_disk_hits_total").value_or(-1), B + 1) << metrics;
-  EXPECT_EQ(metric(metrics, "chihat_cache_misses_total").value_or(-1), 0) << metrics;
+  EXPECT_GE(test::metric(metrics, "chihat_cache_disk_hits_total").value_or(-1), B + 1) << metrics;
+  EXPECT_EQ(test::metric(metrics, "chihat_cache_misses_total").value_or(-1), 0) << metrics;
   EXPECT_EQ(server.terminate(), 0);
 }
 
