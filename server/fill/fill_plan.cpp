@@ -40,8 +40,6 @@ TriangleMesh part_mesh(const TriangleMesh& whole, TriangleRange range) {
 
 const char* to_string(FillEngine engine) { return engine == FillEngine::kSpectrum ? "spectrum" : "exact"; }
 
-namespace {
-
 SpectrumOptions spectrum_options(const FillOptions& options, double reference_volume) {
   SpectrumOptions o;
   o.tolerance = options.tolerance;
@@ -52,21 +50,22 @@ SpectrumOptions spectrum_options(const FillOptions& options, double reference_vo
   return o;
 }
 
-}  // namespace
-
 FillEngine choose_engine(const TriangleMesh& part, const ModelFrame& frame, int max_band, const FillOptions& options,
-                         double* exact_seconds, double* spectrum_seconds) {
-  const double exact = SpectrumEngine::estimated_frame_seconds(part.triangles.size(), cumulative_size(max_band),
-                                                               options.threads);
+                         const CostModel& cost, double* exact_seconds, double* spectrum_seconds) {
+  const PlannerOptions planner;
+  const std::size_t t = part.triangles.size();
+  // What the fill would replace: the exact engine's construction and bands 1..max_band.
+  double exact = 1e-9 * static_cast<double>(t) * cost.frame_build_ns_per_triangle;
+  for (int b = 1; b <= max_band; ++b) exact += cost.exact_band_seconds(t, b, options.threads);
   if (exact_seconds) *exact_seconds = exact;
   if (spectrum_seconds) *spectrum_seconds = 0;
   const int cap = std::min(options.spectrum_max_band, SpectrumEngine::kMaxBand);
   if (!(options.tolerance > 0) || max_band < 1 || max_band > cap) return FillEngine::kExact;
-  if (exact < SpectrumEngine::kMinSpectrumSeconds) return FillEngine::kExact;
+  if (exact < planner.min_fill_seconds) return FillEngine::kExact;
   const SpectrumEngine engine(spectrum_options(options, 0));
-  const double full = engine.estimated_seconds(part, frame, max_band, options.threads);
+  const double full = cost.spectrum_scale * engine.estimated_seconds(part, frame, max_band, options.threads);
   if (spectrum_seconds) *spectrum_seconds = full;
-  return full * SpectrumEngine::kFillMargin < exact ? FillEngine::kSpectrum : FillEngine::kExact;
+  return full * planner.fill_margin < exact ? FillEngine::kSpectrum : FillEngine::kExact;
 }
 
 Result<std::vector<std::complex<double>>> partial_bands(const TriangleMesh& part, const ModelFrame& frame,

@@ -21,6 +21,7 @@
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/spectrum/spectrum_engine.hpp"
+#include "chihat/store/band_planner.hpp"
 
 namespace chihat::fill {
 
@@ -44,19 +45,22 @@ enum class FillEngine { kExact, kSpectrum };
 const char* to_string(FillEngine engine);
 
 struct FillOptions {
-  double tolerance = 1e-12;   // spectrum's, relative to the whole model's V/L³; 0: exact only
-  int spectrum_max_band = 64; // largest B filled by a spectrum
+  double tolerance = PlannerOptions{}.spectrum_tolerance;  // relative to the whole model's V/L³; 0: exact only
+  int spectrum_max_band = PlannerOptions{}.spectrum_max_band;  // largest B filled by a spectrum
   int threads = 1;            // per rank
   bool measure_fft = false;   // FFTW_MEASURE instead of FFTW_ESTIMATE for the spectrum's FFT
 };
 
-// The coefficient cache's choice for a fill of bands 0..max_band (coefficient_cache.cpp,
-// consider_spectrum: the same cost-model functions and margin), applied to one rank's part: the
-// spectrum when it is allowed (tolerance > 0, 1 <= max_band <= spectrum_max_band), the exact work
-// is at least SpectrumEngine::kMinSpectrumSeconds, and its estimate × kFillMargin is below the
-// exact engine's. O(t) (a sampled pass over the part).
+// The band planner's test of a fill (band_planner.hpp: its CostModel, PlannerOptions'
+// fill_margin and min_fill_seconds), for one fill of bands 1..max_band of one rank's part against
+// the exact engine on them: the spectrum when it is allowed (tolerance > 0, 1 <= max_band <=
+// spectrum_max_band), the exact work is at least min_fill_seconds, and the fill's estimate ×
+// fill_margin is below it. (No latency test: nobody streams a batch fill.) O(t) (a sampled pass).
 FillEngine choose_engine(const TriangleMesh& part, const ModelFrame& frame, int max_band, const FillOptions& options,
-                         double* exact_seconds = nullptr, double* spectrum_seconds = nullptr);
+                         const CostModel& cost, double* exact_seconds = nullptr, double* spectrum_seconds = nullptr);
+
+// The spectrum engine a fill of P parts runs (FillOptions; reference volume V/P when set).
+SpectrumOptions spectrum_options(const FillOptions& options, double reference_volume);
 
 // The part's partial coefficients of bands 0..max_band, concatenated in canonical band order
 // (band_wavenumbers(0), then 1, ...: cumulative_size(max_band) values). whole_volume (|V| of

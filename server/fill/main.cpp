@@ -48,8 +48,8 @@ struct Flags {
   std::string mesh, cache_dir, output;
   int to = -1;
   int threads = 0;
-  double tolerance = CacheOptions{}.spectrum_tolerance;
-  int spectrum_max_band = CacheOptions{}.spectrum_max_band;
+  double tolerance = FillOptions{}.tolerance;
+  int spectrum_max_band = FillOptions{}.spectrum_max_band;
   bool measure_fft = false;
   std::string engine = "auto";
 };
@@ -187,8 +187,12 @@ int run(const Flags& flags, const Rank& me) {
   options.measure_fft = flags.measure_fft;
   int engine_code = 0;
   if (r == 0) {
+    // Calibrated on this machine as the server calibrates its planner at start (0.1–0.3 s).
+    const CostModel cost = CostModel::calibrate(SpectrumEngine(spectrum_options(options, 0)), threads);
+    me.say("cost model calibrated in %.2f s: exact %.2f ns per triangle·coefficient, spectrum × %.2f",
+           cost.calibration_seconds, cost.frame_ns_per_pair, cost.spectrum_scale);
     double exact_s = 0, spectrum_s = 0;
-    FillEngine engine = choose_engine(part, source->frame, B, options, &exact_s, &spectrum_s);
+    FillEngine engine = choose_engine(part, source->frame, B, options, cost, &exact_s, &spectrum_s);
     if (flags.engine != "auto") engine = flags.engine == "spectrum" ? FillEngine::kSpectrum : FillEngine::kExact;
     engine_code = engine == FillEngine::kSpectrum ? 1 : 0;
     me.say("engine: %s (%s; estimated per rank: exact %.3g s, spectrum %.3g s)", to_string(engine),
@@ -326,14 +330,14 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 1024))
       ->capture_default_str();
   app.add_option("--tolerance", flags.tolerance,
-                 "Full-spectrum fills: max error relative to V/L^3 (0: exact engine only), as the server's cache")
+                 "Full-spectrum fills: max error relative to V/L^3 (0: exact engine only), as the server's planner")
       ->check(CLI::Range(0.0, 1e-3))
       ->capture_default_str();
   app.add_option("--spectrum-max-band", flags.spectrum_max_band, "Largest B filled by a full spectrum")
       ->check(CLI::Range(0, 160))
       ->capture_default_str();
   app.add_option("--engine", flags.engine,
-                 "auto: the server cache's cost model; exact: ExactFrameEngine; spectrum: SpectrumEngine")
+                 "auto: the server's band planner cost model; exact: ExactFrameEngine; spectrum: SpectrumEngine")
       ->check(CLI::IsMember({"auto", "exact", "spectrum"}))
       ->capture_default_str();
   app.add_flag("--measure-fft", flags.measure_fft, "Plan the spectrum's FFT with FFTW_MEASURE (seconds of planning)");

@@ -185,7 +185,8 @@ TEST(FillMpi, ThreeRanksOversubscribedMatchOneProcess) {
 
 TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   // mpirun -np 2 chihat-fill into a cache directory, then the real chihat-server on it: every
-  // band comes from disk (no computation), equal to one process's exact bands.
+  // band comes from disk (no computation, neither for the request nor for the server's start-up
+  // precomputation of the same bands), equal to one process's exact bands.
   const fs::path mesh = repository_mesh("samples", "spot-6k.ply");
   const Loaded m = load(mesh);
   const int B = 16;
@@ -200,7 +201,8 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   EXPECT_EQ(files, static_cast<std::size_t>(B + 1));
 
   test::ChildProcess server(test::command_line(CHIHAT_SERVER_PATH, {"--models", models.string(), "--cache-dir",
-                                                                    cache.string(), "--port", "0", "--listen",
+                                                                    cache.string(), "--precompute-bands",
+                                                                    std::to_string(B), "--port", "0", "--listen",
                                                                     "127.0.0.1", "--log-level", "warn"}));
   const std::uint16_t port = server.wait_listening();
   ASSERT_NE(port, 0) << "chihat-server did not print its listening line";
