@@ -126,6 +126,27 @@ TEST(FillPlan, PartialBandsOfEitherEngineSumToTheWhole) {
   }
 }
 
+TEST(FillPlan, EngineChoiceFollowsThePlannersTest) {
+  const Loaded bob = load(repository_mesh("samples", "bob-11k.ply"));
+  const CostModel nominal;
+  fill::FillOptions options;
+  double exact = 0, spectrum = 0;
+  // Band 0 alone, or a few low bands: below the planner's minimum, never a fill.
+  EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 0, options, nominal), fill::FillEngine::kExact);
+  EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 2, options, nominal, &exact), fill::FillEngine::kExact);
+  EXPECT_LT(exact, PlannerOptions{}.min_fill_seconds);
+  // Bands 0..48 of 10k triangles: the fill pays by far.
+  EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 48, options, nominal, &exact, &spectrum),
+            fill::FillEngine::kSpectrum);
+  EXPECT_LT(spectrum * PlannerOptions{}.fill_margin, exact);
+  // Not allowed: exact only, or B above the spectrum's cap.
+  options.tolerance = 0;
+  EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 48, options, nominal), fill::FillEngine::kExact);
+  options.tolerance = 1e-12;
+  options.spectrum_max_band = 32;
+  EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 48, options, nominal), fill::FillEngine::kExact);
+}
+
 // chihat-fill as a child process: its exit code and everything it printed (stderr merged).
 struct FillRun {
   int code = -1;
