@@ -84,14 +84,19 @@ struct Row {
   std::string error;
 };
 
+// A client of the server on 127.0.0.1:port that waits as long as a cold computation takes.
+ClientOptions loopback(int port) {
+  ClientOptions options;
+  options.url = *parse_server_url("ws://127.0.0.1:" + std::to_string(port));
+  options.read_timeout = std::chrono::minutes(30);
+  return options;
+}
+
 Row stream_once(int port, const std::string& model, int top, BandEncoding encoding) {
   Row row;
   std::mutex m;
   Clock::time_point t0{}, first_band{}, band_top{};
-  ClientOptions options;
-  options.url = *parse_server_url("ws://127.0.0.1:" + std::to_string(port));
-  options.read_timeout = std::chrono::minutes(30);
-  StreamClient client(options, [&](const ClientEvent& e) {
+  StreamClient client(loopback(port), [&](const ClientEvent& e) {
     if (e.kind != ClientEvent::Kind::kBand) return;
     std::lock_guard lock(m);
     if (first_band == Clock::time_point{}) first_band = Clock::now();
@@ -176,10 +181,7 @@ Arrivals arrivals(int port, const std::string& model, int top, BandEncoding enco
   out.at.assign(static_cast<std::size_t>(top + 1), -1.0);
   std::mutex m;
   Clock::time_point t0{};
-  ClientOptions options;
-  options.url = *parse_server_url("ws://127.0.0.1:" + std::to_string(port));
-  options.read_timeout = std::chrono::minutes(30);
-  StreamClient client(options, [&](const ClientEvent& e) {
+  StreamClient client(loopback(port), [&](const ClientEvent& e) {
     if (e.kind != ClientEvent::Kind::kBand) return;
     std::lock_guard lock(m);
     if (e.band >= 0 && e.band <= top) out.at[static_cast<std::size_t>(e.band)] = since(t0, Clock::now());

@@ -27,21 +27,15 @@ ComputePool::~ComputePool() {
   }
 }
 
-bool ComputePool::submit(std::function<void()> job) {
-  {
-    std::lock_guard lock(mutex_);
-    if (stopping_) return false;
-    queue_.push_back(std::move(job));
-  }
-  wake_.notify_one();
-  return true;
-}
+bool ComputePool::submit(std::function<void()> job) { return enqueue(queue_, std::move(job)); }
 
-bool ComputePool::submit_background(std::function<void()> job) {
+bool ComputePool::submit_background(std::function<void()> job) { return enqueue(background_, std::move(job)); }
+
+bool ComputePool::enqueue(std::deque<std::function<void()>>& queue, std::function<void()> job) {
   {
     std::lock_guard lock(mutex_);
     if (stopping_) return false;
-    background_.push_back(std::move(job));
+    queue.push_back(std::move(job));
   }
   wake_.notify_one();
   return true;

@@ -57,6 +57,7 @@ class ComputePool {
  private:
   struct Parallelism;
   void work();
+  bool enqueue(std::deque<std::function<void()>>& queue, std::function<void()> job);
 
   const int workers_;
   std::unique_ptr<Parallelism> parallelism_;
