@@ -58,6 +58,13 @@ std::vector<std::uint32_t> all_indices(std::size_t n) {
   return all;
 }
 
+// Bytes a prepared model holds: its own closed surface (selections; a whole model shares the
+// catalog's mesh) and, once built, its exact engine.
+std::size_t prepared_size(const Prepared& p, bool own_surface) {
+  const std::size_t t = p.surface ? p.surface->triangles.size() : 0;
+  return (own_surface ? t * kSurfaceBytesPerTriangle : 0) + (p.engine ? t * kPreparedBytesPerTriangle : 0);
+}
+
 BandPtr make_band(int band, std::vector<std::complex<double>> values) {
   auto out = std::make_shared<BandValues>();
   out->band = band;
@@ -218,6 +225,9 @@ int BandPlanner::State::threads() const {
 void BandPlanner::State::charge(Prepared& p, std::size_t bytes) {
   std::lock_guard lock(mutex);
   if (bytes <= p.bytes) return;
+  // Evicted while in use (its users hold it alive): no longer counted, and not re-admitted.
+  const auto it = prepared.find(p.key_text);
+  if (it == prepared.end() || it->second->get() != &p) return;
   prepared_bytes += bytes - p.bytes;
   p.bytes = bytes;
   // Least recently used first; the newest stays even alone over budget (it is in use).
@@ -279,6 +289,7 @@ std::shared_ptr<Prepared> BandPlanner::State::prepare(const ModelSource& source,
     }
     p->validated = true;
     if (source.triangles) plan_derivation(*p, source, key);
+    charge(*p, prepared_size(*p, source.triangles != nullptr));
   }
   valid = true;
   return p;
@@ -500,8 +511,7 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
     }
     engine = &*p->engine;
   }
-  s.charge(*p, (p->surface->triangles.size() + (source.triangles ? p->surface->triangles.size() : 0)) *
-                   kPreparedBytesPerTriangle);
+  s.charge(*p, prepared_size(*p, source.triangles != nullptr));
   const auto started = Clock::now();
   auto values = engine->coefficients(ks, eval);
   s.observe(PlanEngine::kExact, cost_model().exact_band_seconds(p->surface->triangles.size(), band, s.threads()),

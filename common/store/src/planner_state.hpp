@@ -30,9 +30,11 @@ inline constexpr double kMaxDerivationShare = 0.5;
 // A derived selection's values carry its base's rounding plus their own (~1e-16·V/L³ a step);
 // chains longer than this start again from a direct computation.
 inline constexpr int kMaxDerivationDepth = 32;
-// Bytes a prepared model is charged per triangle of its surface: the engine's ~110, the fan's
-// copy (~24 per vertex, 20 per triangle) and the surface itself.
+// Bytes a prepared model is charged per triangle of its surface: for its exact engine (the
+// engine's ~110 and its fan's copy, ~24 per vertex and 20 per triangle), and for a surface of its
+// own (a closed selection: ~12 bytes of indices and ~24 of vertices per triangle, with slack).
 inline constexpr std::size_t kPreparedBytesPerTriangle = 160;
+inline constexpr std::size_t kSurfaceBytesPerTriangle = 48;
 
 struct RecentSelection {
   ModelKey key;

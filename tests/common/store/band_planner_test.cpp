@@ -250,6 +250,26 @@ TEST(BandPlanner, ObservationsRecalibrateTheCostModel) {
   EXPECT_EQ(m.observations, 2u);
 }
 
+// Kept engines are bounded: over prepared_memory_bytes the least recently used model goes (the
+// one in use stays), and its bands are still computed right when it comes back.
+TEST(BandPlanner, PreparedModelsStayWithinTheirBudget) {
+  CacheOptions options;
+  options.planner.prepared_memory_bytes = 1;  // room for none: only the newest is kept
+  CoefficientCache cache(options);
+  const ModelSource a = source_of("knight-1k.ply"), b = source_of("spot-6k.ply");
+  ASSERT_TRUE(cache.bands(a, 0, 3));
+  EXPECT_EQ(cache.planner().stats().prepared_models, 1u);
+  ASSERT_TRUE(cache.bands(b, 0, 3));
+  EXPECT_EQ(cache.planner().stats().prepared_models, 1u);
+  EXPECT_EQ(cache.planner().stats().engines_built, 2u);
+  cache.clear_memory();
+  auto again = cache.bands(a, 0, 3);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(cache.planner().stats().engines_built, 3u) << "rebuilt after eviction";
+  const ExactFrameEngine exact(*a.mesh, a.frame, 3);
+  EXPECT_EQ((*again)[3]->values, exact.coefficients(band_wavenumbers(3)));
+}
+
 // Bad input is a Result, not a crash: out-of-range triangle indices and ranges.
 TEST(BandPlanner, BadInputIsAnError) {
   ModelSource s = source_of("knight-1k.ply");
