@@ -49,7 +49,10 @@ class ServerProcess {
     if (!start_with_output(*process_, CHIHAT_SERVER_PATH,
                            {"--models", models_.path().string(), "--cache-dir", cache_.path().string(), "--port",
                             std::to_string(port), "--workers", "2", "--rate-limit", "0", "--max-band", "24",
-                            "--log-level", "warn"})) {
+                            "--log-level", "warn",
+                            // Restarted often: the start-up calibration (~0.3 s, seconds under ASan) is not
+                            // what these tests are about (BandPlanner.CalibrationGivesPositiveConstants is).
+                            "--no-calibrate"})) {
       return false;
     }
     if (const std::uint16_t listening = process_->wait_listening(std::chrono::seconds(30)); listening != 0) {

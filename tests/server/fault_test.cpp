@@ -99,8 +99,10 @@ class ServerProcess : public chihat::test::ChildProcess {
                                      "--port",     "0",             "--log-level",        "warn",
                                      "--workers",  "2",             "--max-band",         std::to_string(kMaxBand),
                                      "--rate-limit", "0",           "--shutdown-timeout", "2",
-                                     // The scenarios count the band files the streams write.
-                                     "--precompute-bands", "-1"};
+                                     // The scenarios count the band files the streams write,
+                                     // and restart the server hundreds of times: no start-up
+                                     // work that is not theirs (calibration: ~0.3 s, 2 s under ASan).
+                                     "--precompute-bands", "-1", "--no-calibrate"};
     args.insert(args.end(), extra.begin(), extra.end());
     return args;
   }

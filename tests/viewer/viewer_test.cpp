@@ -97,7 +97,7 @@ class ServerProcess {
     fs::copy_file(data_dir() / "reference" / "spot-6k.ply", models_.path() / "spot-6k.ply");
     child_ = std::make_unique<chihat::test::ChildProcess>(chihat::test::command_line(
         CHIHAT_SERVER_PATH, {"--models", models_.path().string(), "--port", "0", "--listen", "127.0.0.1", "--log-level",
-                             "warn", "--workers", "2", "--shutdown-timeout", "1"}));
+                             "warn", "--workers", "2", "--shutdown-timeout", "1", "--no-calibrate"}));
     port_ = child_->wait_listening();
   }
   ~ServerProcess() { child_->terminate(std::chrono::seconds(10)); }
