@@ -87,6 +87,11 @@ struct CoefficientCache::State {
                   const BandValues& values);
   // A miss: the planner computes band `band` as `step` says (nullptr: a plan of it alone).
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, const PlanStep* step);
+  // Memory, then disk (read back into memory); never computes. Hits counted when `count_hits`.
+  BandPtr lookup(const ModelKey& key, int b, bool count_hits);
+  // Into memory and disk; `keep_written_file`: an existing band file is left as it is (a fill's
+  // other bands), else rewritten (put(), whose values may come from an edit).
+  void store(const ModelKey& key, const BandPtr& values, bool keep_written_file);
   // What the planner sees of this store (presence, values, and a place for a fill's other bands).
   BandStoreView store_view();
   Result<BandPtr> get(const ModelSource& source, const ModelKey& key, const std::string& key_text,

@@ -98,32 +98,9 @@ BandStoreView CoefficientCache::State::store_view() {
     std::lock_guard lock(mutex);
     return memory.count(id) != 0 || (disk_enabled && disk.count(file_name(sha1_hex(text), b)) != 0);
   };
-  made.find = [this](const ModelKey& key, int b) -> BandPtr {
-    const std::string text = key.text();
-    const std::string id = text + '#' + std::to_string(b);
-    {
-      std::lock_guard lock(mutex);
-      if (BandPtr hit = memory_get_locked(id)) return hit;
-    }
-    if (!disk_enabled) return nullptr;
-    BandPtr loaded = disk_load(key, text, sha1_hex(text), b);
-    if (loaded) {
-      std::lock_guard lock(mutex);
-      memory_put_locked(id, loaded);
-    }
-    return loaded;
-  };
-  made.put = [this](const ModelKey& key, BandPtr values) {
-    const std::string text = key.text();
-    const std::string digest = sha1_hex(text);
-    bool on_disk = false;
-    {
-      std::lock_guard lock(mutex);
-      memory_put_locked(text + '#' + std::to_string(values->band), values);
-      on_disk = disk.count(file_name(digest, values->band)) != 0;
-    }
-    if (disk_enabled && !on_disk) disk_store(key, text, digest, *values);
-  };
+  // No hit counts: the planner's look-ups (a derivation's base, a fill's race) are not requests.
+  made.find = [this](const ModelKey& key, int b) { return lookup(key, b, false); };
+  made.put = [this](const ModelKey& key, BandPtr values) { store(key, values, true); };
   return made;
 }
 
@@ -273,39 +250,50 @@ Result<std::vector<BandPtr>> CoefficientCache::bands(const ModelSource& source, 
   return out;
 }
 
+BandPtr CoefficientCache::State::lookup(const ModelKey& key, int b, bool count_hits) {
+  const std::string text = key.text();
+  const std::string id = text + '#' + std::to_string(b);
+  {
+    std::lock_guard lock(mutex);
+    if (BandPtr hit = memory_get_locked(id)) {
+      if (count_hits) ++stats.memory_hits;
+      return hit;
+    }
+  }
+  if (!disk_enabled) return nullptr;
+  BandPtr loaded = disk_load(key, text, sha1_hex(text), b);
+  if (loaded) {
+    std::lock_guard lock(mutex);
+    if (count_hits) ++stats.disk_hits;
+    memory_put_locked(id, loaded);
+  }
+  return loaded;
+}
+
+void CoefficientCache::State::store(const ModelKey& key, const BandPtr& values, bool keep_written_file) {
+  const std::string text = key.text();
+  const std::string digest = sha1_hex(text);
+  bool on_disk = false;
+  {
+    std::lock_guard lock(mutex);
+    memory_put_locked(text + '#' + std::to_string(values->band), values);
+    on_disk = keep_written_file && disk.count(file_name(digest, values->band)) != 0;
+  }
+  if (disk_enabled && !on_disk) disk_store(key, text, digest, *values);
+}
+
 Result<bool> CoefficientCache::put(const ModelKey& key, BandPtr values) {
   if (!values || values->band < 0 || values->band > kMaxSupportedBand ||
       values->values.size() != band_size(values->band)) {
     return make_error(ErrorCode::kInvalidArgument, "coefficient cache: put of a malformed band");
   }
-  const std::string text = key.text();
-  {
-    std::lock_guard lock(state_->mutex);
-    state_->memory_put_locked(text + '#' + std::to_string(values->band), values);
-  }
-  if (state_->disk_enabled) state_->disk_store(key, text, sha1_hex(text), *values);
+  state_->store(key, values, false);
   return true;
 }
 
 BandPtr CoefficientCache::find(const ModelKey& key, int b) {
   if (b < 0 || b > kMaxSupportedBand) return nullptr;
-  const std::string text = key.text();
-  const std::string id = text + '#' + std::to_string(b);
-  {
-    std::lock_guard lock(state_->mutex);
-    if (BandPtr hit = state_->memory_get_locked(id)) {
-      ++state_->stats.memory_hits;
-      return hit;
-    }
-  }
-  if (!state_->disk_enabled) return nullptr;
-  BandPtr loaded = state_->disk_load(key, text, sha1_hex(text), b);
-  if (loaded) {
-    std::lock_guard lock(state_->mutex);
-    ++state_->stats.disk_hits;
-    state_->memory_put_locked(id, loaded);
-  }
-  return loaded;
+  return state_->lookup(key, b, true);
 }
 
 void CoefficientCache::clear_memory() {
