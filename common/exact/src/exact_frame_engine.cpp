@@ -195,11 +195,7 @@ const Kernels& kernels() {
 }  // namespace
 
 ExactFrameEngine::ExactFrameEngine(const TriangleMesh& mesh, const ModelFrame& frame, int max_band)
-    : frame_(frame), max_band_(max_band), fan_([&] {
-        std::vector<std::uint32_t> all(mesh.triangles.size());
-        for (std::uint32_t t = 0; t < all.size(); ++t) all[t] = t;
-        return ExactTransform(mesh, all, frame.centre());
-      }()) {
+    : frame_(frame), max_band_(max_band), fan_(mesh, frame.centre()) {
   if (max_band < 0) throw std::invalid_argument("ExactFrameEngine: max_band < 0");
   component_limit_ = max_band + 2;
   triangle_count_ = mesh.triangles.size();

@@ -74,7 +74,9 @@ struct ExactTransform::Scratch {
 };
 
 ExactTransform::ExactTransform(const TriangleMesh& mesh)
-    : ExactTransform(mesh, all_triangles(mesh), exact_centre(bounding_box(mesh))) {}
+    : ExactTransform(mesh, exact_centre(bounding_box(mesh))) {}
+
+ExactTransform::ExactTransform(const TriangleMesh& mesh, Vec3 apex) : ExactTransform(mesh, all_triangles(mesh), apex) {}
 
 ExactTransform::ExactTransform(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles,
                                Vec3 apex)

@@ -12,7 +12,6 @@
 #include <complex>
 #include <cstdint>
 #include <limits>
-#include <numeric>
 #include <span>
 #include <string>
 
@@ -124,9 +123,7 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
     stats_.low_band_points = inner.points;
   } else if (choice.low_method == LowMethod::kExact) {
     stats_.low_band_exact = true;
-    std::vector<std::uint32_t> all(T_);
-    std::iota(all.begin(), all.end(), 0u);
-    const ExactTransform transform(mesh_, all, centre_);
+    const ExactTransform transform(mesh_, centre_);
     low.c = fourier_coefficients(transform, frame_, low.modes, {.threads = threads_});
   } else {
     const std::size_t chunks = static_cast<std::size_t>(threads_) * 4;

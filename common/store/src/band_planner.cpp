@@ -52,12 +52,6 @@ TriangleMesh icosphere(int levels) {
   return m;
 }
 
-std::vector<std::uint32_t> all_indices(std::size_t n) {
-  std::vector<std::uint32_t> all(n);
-  for (std::uint32_t t = 0; t < n; ++t) all[t] = t;
-  return all;
-}
-
 // Bytes a prepared model holds: its own closed surface (selections; a whole model shares the
 // catalog's mesh) and, once built, its exact engine.
 std::size_t prepared_size(const Prepared& p, bool own_surface) {
@@ -449,8 +443,9 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
   EvalOptions eval = s.options.eval;
   if (band == 0) {
     // The volume: the fan at k = 0 — the same sum the exact engine's fan makes, without its set-up.
-    const std::vector<std::uint32_t> all = source.triangles ? std::vector<std::uint32_t>{} : all_indices(source.mesh->triangles.size());
-    const ExactTransform fan(*source.mesh, source.triangles ? *source.triangles : all, source.frame.centre());
+    const ExactTransform fan = source.triangles
+                                   ? ExactTransform(*source.mesh, *source.triangles, source.frame.centre())
+                                   : ExactTransform(*source.mesh, source.frame.centre());
     auto values = fourier_coefficients(fan, source.frame, ks, eval);
     std::lock_guard lock(s.mutex);
     ++s.stats.volume_bands;

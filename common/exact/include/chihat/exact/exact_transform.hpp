@@ -49,6 +49,8 @@ class ExactTransform {
  public:
   // The whole mesh, fan from exact_centre(bounding_box(mesh)).
   explicit ExactTransform(const TriangleMesh& mesh);
+  // The whole mesh, fan from `apex` (a model frame's centre, say).
+  ExactTransform(const TriangleMesh& mesh, Vec3 apex);
   // The fan of the listed triangles (indices into mesh.triangles; repeats count twice) from `apex`.
   ExactTransform(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles, Vec3 apex);
 
