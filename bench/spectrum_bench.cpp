@@ -11,6 +11,7 @@
 // Memory: peak RSS during each method above the RSS before it (VmHWM reset via clear_refs).
 //
 // Usage: spectrum_bench [--meshes DIR] [--K 16,32,64] [--sample N] [--million] [MESH ...]
+//        spectrum_bench --accuracy [--tolerances 1e-12,1e-8] [--reps N] ... (error models, full-grid errors)
 #include <fftw3.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
@@ -292,6 +293,80 @@ int sigma_rows(const std::vector<Job>& jobs, const std::vector<int>& bands, int 
   return 0;
 }
 
+
+// The --accuracy rows: per mesh and K, a reference (ErrorSum::kAligned at tolerance 1e−14, whose
+// own error against the exact frame engine on the sample is printed), then the engine per
+// tolerance and error model, with its choices (width, σ, points per triangle, the area its bounds
+// scale with), the predicted bound and the measured error over ALL (2K+1)³ coefficients against
+// the reference, timed best of `reps` after a first call. Same run, same load for every row.
+int accuracy_rows(const std::vector<Job>& jobs, const std::vector<int>& bands, int sample_size,
+                  const std::vector<double>& tolerances, int reps, std::mt19937_64& rng) {
+  std::printf("| mesh | T | K | tolerance | error sum | w / sigma | points per triangle | S / S_err | low band | time | spread | bound | max error (all k) | error / tolerance | time / aligned |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const Job& job : jobs) {
+    auto frame = chihat::ModelFrame::around(job.box);
+    if (!frame) return 1;
+    const double T = static_cast<double>(job.mesh.triangles.size());
+    for (int K : bands) {
+      chihat::SpectrumOptions ro;
+      ro.tolerance = 1e-14;
+      ro.error_sum = chihat::ErrorSum::kAligned;
+      ro.fft_effort = chihat::nufft::FftEffort::kEstimate;
+      auto ref = chihat::SpectrumEngine(ro).coefficients(job.mesh, *frame, K);
+      if (!ref) {
+        std::fprintf(stderr, "spectrum_bench: %s\n", ref.error().message.c_str());
+        return 1;
+      }
+      const double vf = std::abs(ref->at({0, 0, 0}));
+      {
+        const auto ks = sample(K, sample_size, rng);
+        const chihat::ExactFrameEngine exact(job.mesh, *frame, K);
+        const auto values = exact.coefficients(ks);
+        double worst = 0;
+        for (std::size_t i = 0; i < ks.size(); ++i) worst = std::max(worst, std::abs(ref->at(ks[i]) - values[i]) / vf);
+        std::fprintf(stderr, "%s K=%d: reference vs exact engine on %zu k: max |dF|/V = %.1e\n", job.name.c_str(), K,
+                     ks.size(), worst);
+      }
+      for (double tol : tolerances) {
+        double aligned_seconds = 0;
+        for (const chihat::ErrorSum sum : {chihat::ErrorSum::kAligned, chihat::ErrorSum::kPlanes}) {
+          chihat::SpectrumOptions o;
+          o.tolerance = tol;
+          o.error_sum = sum;
+          if (const char* w = std::getenv("CHIHAT_FFTW_WISDOM")) o.fftw_wisdom_file = w;
+          const chihat::SpectrumEngine engine(o);
+          chihat::SpectrumStats stats, best_stats;
+          auto grid = engine.coefficients(job.mesh, *frame, K, &stats);
+          double best = stats.seconds_total;
+          best_stats = stats;
+          for (int rep = 0; rep < reps; ++rep) {
+            grid = chihat::CoefficientGrid{};
+            grid = engine.coefficients(job.mesh, *frame, K, &stats);
+            if (stats.seconds_total < best) best = stats.seconds_total, best_stats = stats;
+          }
+          if (!grid) {
+            std::fprintf(stderr, "spectrum_bench: %s\n", grid.error().message.c_str());
+            return 1;
+          }
+          double err = 0;
+          for (std::size_t i = 0; i < grid->values.size(); ++i) err = std::max(err, std::abs(grid->values[i] - ref->values[i]));
+          err /= vf;
+          const bool aligned = sum == chihat::ErrorSum::kAligned;
+          if (aligned) aligned_seconds = best;
+          std::printf("| %s | %.0f | %d | %.0e | %s | %d / %.2f | %.1f | %.1f | %.2f (%zu%s) | %s | %s | %.1e | %.1e | %.3f | %.2f |\n",
+                      job.name.c_str(), T, K, tol, aligned ? "aligned" : "planes", best_stats.width, best_stats.sigma,
+                      static_cast<double>(best_stats.points) / T, best_stats.area / best_stats.error_area,
+                      best_stats.low_band_radius, best_stats.low_band_modes,
+                      best_stats.low_band_exact ? " exact" : (best_stats.low_band_modes ? " sums" : ""),
+                      fmt_time(best).c_str(), fmt_time(best_stats.seconds_spread).c_str(), best_stats.predicted_error,
+                      err, err / tol, best / aligned_seconds);
+        }
+      }
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -302,6 +377,8 @@ int main(int argc, char** argv) {
   bool million = false;
   std::vector<double> sigmas;  // --sigma: engine-only rows, one per upsampling factor, same run
   int reps = 2;                // --reps: timed calls after the first in --sigma rows (0: first only)
+  bool accuracy = false;       // --accuracy: error models and tolerances against a full-grid reference
+  std::vector<double> tolerances = {1e-12, 1e-8};
   std::vector<std::string> names;
   CLI::App app{"spectrum_bench: the full-spectrum engine against the paper's formula, voxels + FFT and the exact engine"};
   app.add_option("--meshes", dir, "Directory of the meshes named")->capture_default_str();
@@ -312,6 +389,9 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--reps", reps, "Timed calls after the first in --sigma rows (0 = the first call only)")
       ->capture_default_str();
+  app.add_flag("--accuracy", accuracy,
+               "Only the engine: per tolerance, aligned vs plane error sums, errors over all coefficients against a 1e-14 reference");
+  app.add_option("--tolerances", tolerances, "Tolerances of the --accuracy rows")->delimiter(',')->capture_default_str();
   app.add_option("meshes", names, "MESH.ply files (default: knight-1k, bob-11k, armadillo-86k)");
   if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   reps = std::max(0, reps);
@@ -320,7 +400,7 @@ int main(int argc, char** argv) {
   std::printf("spectrum_bench: %d threads; times are wall seconds for all (2K+1)^3 coefficients;\n"
               "(a),(c) timed on a sample of k and scaled to the (2K+1)^3/2 canonical coefficients; errors = max |dF|/V on the sample\n\n",
               threads);
-  if (sigmas.empty()) {
+  if (sigmas.empty() && !accuracy) {
     std::printf("| mesh | T | K | (a) paper, scaled | (a) err | (b) voxel+r2c | (b) err | (c) exact batch, scaled | (d) engine first | (d) engine | (d) err | (d) w / n / M | (d) MB | (b) MB | (a)/(d) | (c)/(d) | (b)/(d) |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   }
@@ -346,6 +426,7 @@ int main(int argc, char** argv) {
   }
   const chihat::SpectrumEngine engine;  // tolerance 1e-12, FFTW_MEASURE
   if (!sigmas.empty()) return sigma_rows(jobs, bands, sample_size, sigmas, reps, rng);
+  if (accuracy) return accuracy_rows(jobs, bands, sample_size, tolerances, reps, rng);
   for (const Job& job : jobs) {
     auto frame = chihat::ModelFrame::around(job.box);
     if (!frame) return 1;

@@ -5,18 +5,25 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <numeric>
 #include <span>
 #include <string>
+#include <utility>
 
 namespace chihat::spectrum_detail {
+
+namespace {
+constexpr std::size_t kPlaneFields = 5;  // unit normal (3), offset in periods, area
+}  // namespace
 
 Result<bool> check_spectrum_input(const TriangleMesh& mesh, int K, const SpectrumOptions& options) {
   if (K < 0 || K > SpectrumEngine::kMaxBand) {
@@ -48,23 +55,40 @@ Result<bool> check_spectrum_input(const TriangleMesh& mesh, int K, const Spectru
 
 Result<bool> SpectrumRun::measure_mesh() {
   double vcomp = 0;
-  for (const Triangle& tri : mesh_.triangles) {
+  // Per triangle: its unit normal, plane offset and area (kPlaneFields doubles), for the plane
+  // grouping below.
+  std::vector<double> planes;
+  if (options_.error_sum == ErrorSum::kPlanes) planes.resize(kPlaneFields * T_);
+  for (std::size_t t = 0; t < T_; ++t) {
+    const Triangle& tri = mesh_.triangles[t];
     const Vec3 a = mesh_.vertices[tri[0]] - centre_, b = mesh_.vertices[tri[1]] - centre_,
                c = mesh_.vertices[tri[2]] - centre_;
     const double y = det(a, b, c) / 6 - vcomp;
     const double s = volume_ + y;
     vcomp = (s - volume_) - y;
     volume_ = s;
-    area_ += 0.5 * norm(cross(b - a, c - a));
+    const Vec3 normal = cross(b - a, c - a);
+    const double twice_area = norm(normal);
+    area_ += 0.5 * twice_area;
+    if (!planes.empty() && twice_area > 0) {
+      const Vec3 unit = (1.0 / twice_area) * normal;
+      double* plane = &planes[kPlaneFields * t];
+      plane[0] = unit.x, plane[1] = unit.y, plane[2] = unit.z;
+      plane[3] = dot(unit, a) / L_;
+      plane[4] = 0.5 * twice_area;
+    }
   }
+  stats_.volume = volume_;
+  stats_.area = area_;
+  error_area_ = area_;
+  if (!planes.empty()) measure_planes(planes);
+  stats_.error_area = error_area_;
   // The NUFFT's error bound, ε_w times this: √3·S, each component's strengths summing to <= S.
   // (The sharper ‖(S_x, S_y, S_z)‖, Σ_q|s_{q,c}| per component, was tried: on the axis-aligned
   // unit cube it chose w = 12 instead of 13 and the error rose from 4e−14 to 4.9e−13, half the
   // tolerance, so the error model's constant C, calibrated against √3·S, is not loose enough
   // for it.)
-  nufft_mass_ = std::sqrt(3.0) * area_;
-  stats_.volume = volume_;
-  stats_.area = area_;
+  nufft_mass_ = std::sqrt(3.0) * error_area_;
   // A part of a mesh (reference_volume set) may bound no volume; its budget is the whole's.
   if (options_.reference_volume > 0) {
     V_ = options_.reference_volume;
@@ -73,6 +97,50 @@ Result<bool> SpectrumRun::measure_mesh() {
   if (!(std::abs(volume_) > 0)) return make_error(ErrorCode::kInvalidMesh, "spectrum: the mesh bounds no volume");
   V_ = std::abs(volume_);
   return true;
+}
+
+// ErrorSum::kPlanes: triangles whose planes agree to 1e−9 (unit normal, and offset in periods)
+// form one group whose errors add in phase. Few groups can always be brought into phase by some
+// wavenumber of the cube, so the z² largest groups are summed aligned; the rest add with
+// independent phases, z times their root sum of squares. The error bounds then scale with
+//   S_err = min(S, Σ_{z² largest} A_g + z·√(Σ_{others} A_g²))
+// instead of the area S. A plane split across a rounding boundary of the key counts as two
+// groups; two planes sharing a key merge (the sum rises: safe). O(T log T).
+void SpectrumRun::measure_planes(const std::vector<double>& planes) {
+  std::vector<std::pair<std::uint64_t, double>> keyed(T_);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, T_, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t t = r.begin(); t != r.end(); ++t) {
+      const double* plane = &planes[kPlaneFields * t];
+      std::uint64_t key = 0x9E3779B97F4A7C15ull;
+      for (int j = 0; j < 4; ++j) {
+        const auto q = static_cast<std::int64_t>(std::llround(plane[j] * 1e9));
+        key ^= static_cast<std::uint64_t>(q) + 0x9E3779B97F4A7C15ull + (key << 6) + (key >> 2);
+      }
+      keyed[t] = {key, plane[4]};
+    }
+  });
+  tbb::parallel_sort(keyed.begin(), keyed.end());
+  std::vector<double> groups;
+  for (std::size_t i = 0; i < keyed.size();) {
+    double group = 0;
+    std::size_t j = i;
+    for (; j < keyed.size() && keyed[j].first == keyed[i].first; ++j) group += keyed[j].second;
+    groups.push_back(group);
+    i = j;
+  }
+  const double z = SpectrumEngine::kPhaseSafety;
+  const std::size_t aligned = std::min(groups.size(), static_cast<std::size_t>(z * z));
+  std::nth_element(groups.begin(), groups.begin() + static_cast<std::ptrdiff_t>(aligned), groups.end(), std::greater<>());
+  double largest = 0, rest = 0;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (g < aligned) {
+      largest += groups[g];
+    } else {
+      rest += groups[g] * groups[g];
+    }
+  }
+  stats_.plane_groups = groups.size();
+  error_area_ = std::min(area_, largest + z * std::sqrt(rest));
 }
 
 void SpectrumRun::set_grid_parameters() {
@@ -93,7 +161,7 @@ void SpectrumRun::set_grid_parameters() {
 // Quadrature: |ΔG| <= ε_q·S must give |ΔF| <= share·tol·V at the largest |k| (>= K) where the
 // error concentrates (it grows like |k|^{2n}, the allowance only like |k|).
 Result<bool> SpectrumRun::plan_quadrature(double share) {
-  const double eps_quad = share * tol_ * V_ * 2 * kPi * K_ / (L_ * area_);
+  const double eps_quad = share * tol_ * V_ * 2 * kPi * K_ / (L_ * error_area_);
   chooser_.emplace(model_, 0.5 * eps_quad);
   const double cap = 0.9 * std::min(chooser_->max_line_span(), chooser_->max_ramp_span());
   split_triangles(cap);
@@ -240,7 +308,7 @@ double low_modes(double radius) { return radius <= 1 ? 0.0 : 2.0 / 3.0 * kPi * r
 
 // The points of a rule for `band` over the whole mesh, estimated from a sample of triangles.
 double SpectrumRun::band_points(int band) const {
-  const double eps_band = kQuadratureShare * tol_ * V_ * 2 * kPi * band / (L_ * area_);
+  const double eps_band = kQuadratureShare * tol_ * V_ * 2 * kPi * band / (L_ * error_area_);
   const DuffyRuleChooser band_chooser(model_, 0.5 * eps_band);
   const double kappa_band = 2 * kPi * band / L_;
   const double band_cap = 0.9 * std::min(band_chooser.max_line_span(), band_chooser.max_ramp_span());
@@ -262,7 +330,7 @@ double SpectrumRun::band_points(int band) const {
 }
 
 // The low band's cost, three ways: direct sums over a coarse rule (~3 points per triangle), the
-// exact engine, or (top level only) a second, small NUFFT of a rule for K' = ⌈r⌉ with w = 16,
+// exact frame engine, or (top level only) a second, small NUFFT of a rule for K' = ⌈r⌉ with w = 16,
 // i.e. this engine on K'.
 double SpectrumRun::low_cost(double r, LowMethod* method) const {
   const double modes = low_modes(r);
@@ -276,7 +344,12 @@ double SpectrumRun::low_cost(double r, LowMethod* method) const {
   LowMethod m = LowMethod::kDirect;
   // Not for a part of a mesh: the fan's share of a part differs from the surface form's, and the
   // parts' sum is right only if every part uses the same form for a mode.
-  const double exact = static_cast<double>(T_) * modes * SpectrumEngine::kExactNsPerPair;
+  // The exact frame engine: its construction, then every canonical mode, those with |k|² < 4
+  // through its fan (~100× the cost per mode).
+  const double fan_modes = r * r > 3 ? 13 : (r * r > 2 ? 9 : (r > 1 ? 3 : 0));
+  const double exact = static_cast<double>(T_) * (SpectrumEngine::kFrameNsPerTriangle +
+                                                  std::max(0.0, modes - fan_modes) * SpectrumEngine::kFrameNsPerPair +
+                                                  fan_modes * SpectrumEngine::kExactNsPerPair);
   if (exact < best && !(options_.reference_volume > 0)) best = exact, m = LowMethod::kExact;
   if (depth_ == 0 && band >= 3 && band < K_) {
     const int nb_cells = nufft::fine_grid_size(2 * band + 1, options_.sigma, nufft::kMaxWidth);

@@ -15,6 +15,7 @@
 #include <span>
 #include <string>
 
+#include "chihat/exact/exact_frame_engine.hpp"
 #include "chihat/exact/exact_transform.hpp"
 
 namespace chihat::spectrum_detail {
@@ -109,7 +110,7 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
   if (low.modes.empty()) return low;
   // Quadrature for the low band: spans and allowance at the band's corner, where the error,
   // growing like |k|^{2n} against an allowance growing like |k|, is largest.
-  const double eps_low = kLowShare * tol_ * V_ * 2 * kPi * low_box / (L_ * area_);
+  const double eps_low = kLowShare * tol_ * V_ * 2 * kPi * low_box / (L_ * error_area_);
   const DuffyRuleChooser low_chooser(model_, 0.5 * eps_low);
   if (choice.low_method == LowMethod::kNufft) {
     // The band |k|∞ <= ⌈k_req⌉ by this engine on a small grid (its own low band, if any, by
@@ -123,8 +124,10 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
     stats_.low_band_points = inner.points;
   } else if (choice.low_method == LowMethod::kExact) {
     stats_.low_band_exact = true;
-    const ExactTransform transform(mesh_, centre_);
-    low.c = fourier_coefficients(transform, frame_, low.modes, {.threads = threads_});
+    // A closed mesh here (parts never take this method): the frame engine's values equal the
+    // fan's to rounding at ~1 % of its cost per mode.
+    const ExactFrameEngine engine(mesh_, frame_, low_box);
+    low.c = engine.coefficients(low.modes, {.threads = threads_});
   } else {
     const std::size_t chunks = static_cast<std::size_t>(threads_) * 4;
     std::vector<std::vector<std::complex<double>>> acc(chunks);

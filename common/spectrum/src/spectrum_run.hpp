@@ -92,6 +92,7 @@ class SpectrumRun {
   Result<bool> run(Clock::time_point t_start, CoefficientGrid& out);
 
  private:
+  void measure_planes(const std::vector<double>& normals);
   void set_grid_parameters();
   Result<bool> plan_quadrature(double share);
   void split_triangles(double cap);
@@ -119,7 +120,8 @@ class SpectrumRun {
   const double L_;
   const std::size_t T_;
   const double tol_;
-  double volume_ = 0, area_ = 0, V_ = 0, nufft_mass_ = 0;
+  // area_: the mesh's; error_area_: what the error bounds scale with (ErrorSum, measure_mesh).
+  double volume_ = 0, area_ = 0, error_area_ = 0, V_ = 0, nufft_mass_ = 0;
   int threads_ = 1;
   // Grid parameters: n is fixed by σ (and a floor of 2·kMaxWidth cells), so the quadrature, which
   // depends on n only through the cell size, can be planned before the width is chosen.

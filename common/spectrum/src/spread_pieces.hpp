@@ -175,8 +175,8 @@ CHIHAT_ALWAYS_INLINE void for_each_duffy_node(const Piece& piece, const RuleChoi
 }
 
 // The widths with a compiled spreader, the only ones the cost model chooses from: fewer
-// instantiations keep the compile time of the three SIMD variants reasonable (27 instead of 45).
-inline constexpr int kSpreadWidths[] = {4, 6, 8, 10, 12, 13, 14, 15, 16};
+// instantiations keep the compile time of the three SIMD variants reasonable (33 instead of 45).
+inline constexpr int kSpreadWidths[] = {4, 6, 8, 9, 10, 11, 12, 13, 14, 15, 16};
 
 // Spreads the pieces `refs` (all of one bin, or a contiguous chunk) into `grid` with the ES
 // kernel of job.width. One variant per instruction set, chosen once by CPU feature tests.

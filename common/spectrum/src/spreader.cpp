@@ -368,7 +368,8 @@ CHIHAT_ALWAYS_INLINE void spread_refs_w(const SpreadJob& job, std::span<const Pi
 #define CHIHAT_SPREAD_CASES(CALL)                                                                  \
   switch (job.width) {                                                                             \
     case 4: CALL(4); break;   case 6: CALL(6); break;   case 8: CALL(8); break;                   \
-    case 10: CALL(10); break; case 12: CALL(12); break; case 13: CALL(13); break;                 \
+    case 9: CALL(9); break;   case 10: CALL(10); break; case 11: CALL(11); break;                 \
+    case 12: CALL(12); break; case 13: CALL(13); break;                                           \
     case 14: CALL(14); break; case 15: CALL(15); break; default: CALL(16); break;                 \
   }
 

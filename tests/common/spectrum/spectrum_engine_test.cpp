@@ -247,6 +247,38 @@ TEST(SpectrumEngine, ReferenceSolidsMatchTheExactEngineOnEveryCoefficient) {
   }
 }
 
+// ErrorSum::kPlanes: few planes (a box's six faces) keep the worst case; many small planes (a
+// scan) add with independent phases, so the bounds scale with a smaller area, never a larger one;
+// and the looser budget still meets the tolerance on every coefficient.
+TEST(SpectrumEngine, PlaneErrorSumKeepsTheWorstCaseForFewPlanes) {
+  for (const char* name : {"rotated-box.off", "icosphere2.off", "knight-1k.ply"}) {
+    auto mesh = read_mesh(test::data_dir() / "reference" / name);
+    ASSERT_TRUE(mesh) << mesh.error().message;
+    auto frame = ModelFrame::around(bounding_box(*mesh));
+    ASSERT_TRUE(frame);
+    SpectrumOptions aligned = quick();
+    aligned.error_sum = ErrorSum::kAligned;
+    SpectrumStats a, p;
+    auto worst = SpectrumEngine(aligned).coefficients(*mesh, *frame, 8, &a);
+    auto planes = SpectrumEngine(quick()).coefficients(*mesh, *frame, 8, &p);
+    ASSERT_TRUE(worst && planes);
+    EXPECT_EQ(a.error_area, a.area) << name;
+    EXPECT_LE(p.error_area, p.area) << name;
+    EXPECT_LE(p.points, a.points) << name;
+    const double err = max_error(*planes, *mesh, *frame, all_wavenumbers(8), std::abs(p.volume));
+    std::printf("[          ] %-16s %zu planes, S/S_err = %.2f, points %zu vs %zu aligned, max |ΔF|/V = %.2e\n", name,
+                p.plane_groups, p.area / p.error_area, p.points, a.points, err);
+    EXPECT_LE(err, 1e-12) << name;
+    if (std::string(name) == "rotated-box.off") {
+      EXPECT_EQ(p.plane_groups, 6u);
+      EXPECT_NEAR(p.error_area, p.area, 1e-12 * p.area) << "six faces can all come into phase";
+    }
+    if (std::string(name) == "knight-1k.ply") {
+      EXPECT_GT(p.area / p.error_area, 2) << "a thousand small planes";
+    }
+  }
+}
+
 TEST(SpectrumEngine, KnightMatchesTheExactEngineAtK16) {
   auto mesh = read_mesh(test::data_dir() / "reference" / "knight-1k.ply");
   ASSERT_TRUE(mesh) << mesh.error().message;

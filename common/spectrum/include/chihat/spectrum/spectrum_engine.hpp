@@ -53,8 +53,18 @@ namespace chihat {
 
 class QuadratureErrorModel;
 
+// How the error bounds of the triangles' parts add up at one coefficient (docs/spectrum-engine.md §6).
+//  kAligned: as if every triangle's error had the same phase (a worst case: Σ_T of the bounds).
+//  kPlanes: triangles in one plane are summed aligned (their errors can be coherent: the
+//    quadrature's at frequencies of a regular tessellation, the NUFFT's along an axis-aligned
+//    face's normal), and so are the z² largest planes (a few can always be brought into phase
+//    by some wavenumber); the other planes add with independent phases, at z = kPhaseSafety
+//    times their root sum of squares. Never above kAligned's sum.
+enum class ErrorSum { kAligned, kPlanes };
+
 struct SpectrumOptions {
   double tolerance = 1e-12;  // relative to V: |Δc_k| <= tolerance·V/L³
+  ErrorSum error_sum = ErrorSum::kPlanes;
   int threads = 0;           // 0: the current oneTBB arena; 1: the calling thread only
   double sigma = 2.0;        // NUFFT upsampling factor (>= 1.25)
   nufft::FftEffort fft_effort = nufft::FftEffort::kMeasure;
@@ -96,6 +106,8 @@ struct CoefficientGrid {
 struct SpectrumStats {
   int K = 0;
   double volume = 0, area = 0;    // of the mesh, mesh units³ and ²
+  std::size_t plane_groups = 0;   // distinct planes (ErrorSum::kPlanes)
+  double error_area = 0;          // the area the error bounds scale with (ErrorSum), mesh units²
   int width = 0;                  // ES kernel width w (cells)
   double sigma = 0;               // effective upsampling n/(2K + 1)
   int fine_grid = 0;              // n
@@ -141,8 +153,15 @@ class SpectrumEngine {
   bool prefer_spectrum(const TriangleMesh& mesh, const ModelFrame& frame, int K, std::size_t coefficients,
                        int threads) const;
 
+  // ErrorSum::kPlanes: the maximum over N coefficients of independent-phase sums exceeds z times
+  // their root sum of squares with probability about N·exp(−z²) (2.1M coefficients at K = 64, z = 6:
+  // 5e−10).
+  static constexpr double kPhaseSafety = 6;
+
   // Measured constants of the cost model (ns, one thread of the development VM, docs/PERFORMANCE.md).
-  static constexpr double kExactNsPerPair = 250;
+  static constexpr double kExactNsPerPair = 250;       // the fan (ExactTransform)
+  static constexpr double kFrameNsPerPair = 2.5;       // ExactFrameEngine (the low band)
+  static constexpr double kFrameNsPerTriangle = 200;   // its construction
   // (The choice between this engine and the exact frame engine for bands of a model is the band
   // planner's, chihat/store/band_planner.hpp, with its own calibrated cost model.)
   static constexpr double kSpreadNsPerCell = 0.30;    // per point per w³ (three components)
