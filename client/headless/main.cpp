@@ -59,6 +59,7 @@ struct Args {
   double connect_timeout = 5;
   double read_timeout = 120;
   std::uint64_t rate = 0;
+  double tolerance = 0;
 };
 
 void usage_error(const std::string& message) {
@@ -115,6 +116,11 @@ void add_options(CLI::App& app, Args& a) {
       ->check(CLI::Range(0.1, 86400.0))
       ->capture_default_str();
   app.add_option("--rate", a.rate, "Payload bytes per second asked of the server (0: unlimited)")->capture_default_str();
+  app.add_option("--tolerance", a.tolerance,
+                 "Error of full-spectrum bands asked of the server, relative to V/L^3 (0: the server's own, 1e-12; "
+                 "up to 1e-4: faster cold bands, float32 shows ~6e-8)")
+      ->check(CLI::Range(0.0, 1e-4))
+      ->capture_default_str();
 }
 
 // One line (text or JSON) for a level written.
@@ -219,6 +225,7 @@ int main(int argc, char** argv) {
   request.encoding = *encoding;
   request.selection = std::move(*selection);
   request.max_bytes_per_second = a.rate;
+  request.tolerance = a.tolerance;
   // Levels report the time they were ready (written) since the request: the snapshot's clock
   // stops when the stream completes, and levels may still be built after that.
   const auto t0 = std::chrono::steady_clock::now();

@@ -36,6 +36,17 @@ Result<Selection> selection_parameter(const Service& service, const Target& targ
   return selection;
 }
 
+// Parses tolerance= (absent: the server's own) into a ModelSource::fill_tolerance.
+Result<double> tolerance_parameter(const Service& service, const Target& target) {
+  const std::string* text = query_value(target, "tolerance");
+  if (!text) return 0.0;
+  double requested = 0;
+  if (!text::parse_finite_double(*text, requested)) {
+    return make_error(ErrorCode::kInvalidArgument, "tolerance must be a number, e.g. 1e-8 (got " + text::quoted_excerpt(*text) + ")");
+  }
+  return service.fill_tolerance(requested);
+}
+
 // Index of k's representative within band_wavenumbers(band_of(k)): canonical order is
 // increasing |k|², then lexicographic.
 std::size_t index_in_band(const std::vector<Wavenumber>& ks, const Wavenumber& k) {
@@ -98,7 +109,8 @@ std::optional<Response> refuse_band_range(const Service& service, const Request&
 Response get_bands(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
   const ServerLimits& limits = service.limits();
   if (auto refused = refuse_unknown_parameters(service, request, target,
-                                               {"from", "to", "selection", "encoding", "format", "content_hash"})) {
+                                               {"from", "to", "selection", "encoding", "format", "content_hash",
+                                                "tolerance"})) {
     return std::move(*refused);
   }
   int from = 0, to = 0;
@@ -115,6 +127,10 @@ Response get_bands(Service& service, const Request& request, const Target& targe
                           selection.error().code == ErrorCode::kLimit ? error_code::kLimit : error_code::kInvalidArgument,
                           selection.error().message);
   }
+  auto tolerance = tolerance_parameter(service, target);
+  if (!tolerance) return from_error(service, request, tolerance.error());
+  ModelSource keyed = model->source;
+  keyed.fill_tolerance = *tolerance;
   std::string problem;
   auto format = negotiate(target, header_field(request, http::field::accept),
                           {BandFormat::kJson, BandFormat::kProtobuf, BandFormat::kNpy}, problem);
@@ -131,7 +147,7 @@ Response get_bands(Service& service, const Request& request, const Target& targe
   // the selection: equal descriptions of equal content give equal bytes, so a 304 needs no work.
   const std::string etag = strong_etag("chihat-http-bands v" + std::to_string(kHttpBandFormatVersion) +
                                        " codec=" + std::to_string(kBandCodecVersion) + " " +
-                                       model_key(model->source).text() + " select=" + canonical_text(*selection) +
+                                       model_key(keyed).text() + " select=" + canonical_text(*selection) +
                                        " from=" + std::to_string(from) + " to=" + std::to_string(to) +
                                        " encoding=" + to_string(encoding) + " format=" + to_string(*format));
   const char* cache_control = pinned ? kImmutableCacheControl : kRevalidateCacheControl;
@@ -143,6 +159,7 @@ Response get_bands(Service& service, const Request& request, const Target& targe
   }
   auto resolved = resolve_selection(*model, *selection, limits.max_selection_items);
   if (!resolved) return from_error(service, request, resolved.error());
+  resolved->source.fill_tolerance = *tolerance;
   BandSet set;
   set.model_id = model->id;
   set.selection_hash = resolved->wire_selection_hash;

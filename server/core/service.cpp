@@ -1,6 +1,7 @@
 #include "core/service.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cctype>
 #include <cstdio>
 #include <optional>
@@ -103,6 +104,19 @@ void Service::log_plan(const Model& model, const ModelSource& source, int from, 
   std::snprintf(head, sizeof head, "model %s%s bands %d..%d, %zu triangles: ", model.id.c_str(),
                 source.triangles ? " (selection)" : "", from, to, plan.triangles);
   log(is_long(plan.seconds) ? LogLevel::kInfo : LogLevel::kDebug, std::string(head) + "plan " + plan.describe());
+}
+
+Result<double> Service::fill_tolerance(double requested) const {
+  const double own = cache_->planner().options().spectrum_tolerance;
+  if (requested == 0 || requested == own) return 0.0;
+  if (!std::isfinite(requested) || requested < own || requested > kMaxFillTolerance || own <= 0) {
+    char text[160];
+    std::snprintf(text, sizeof text, "tolerance %.3g outside %.3g..%.3g (relative to V/L^3; 0: the server's own)",
+                  requested, own, kMaxFillTolerance);
+    return make_error(ErrorCode::kInvalidArgument,
+                      own <= 0 ? std::string("this server computes every band exactly: no tolerance to choose") : text);
+  }
+  return requested;
 }
 
 Result<BandPlan> Service::plan(const Model& model, const ModelSource& source, int from, int to) {

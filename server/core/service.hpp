@@ -65,6 +65,14 @@ class Service {
   bool ready() const { return !draining_.load(); }
   void begin_draining() { draining_.store(true); }
 
+  // Looser fill tolerances a client may ask for (StreamRequest.tolerance, HTTP tolerance=),
+  // relative to V/L³: between this server's own (the planner's spectrum_tolerance, the floor)
+  // and kMaxFillTolerance. fill_tolerance maps a request's value to ModelSource::fill_tolerance:
+  // 0 or the server's own → 0 (the default key); within the range → itself; else
+  // kInvalidArgument naming the range. O(1).
+  static constexpr double kMaxFillTolerance = 1e-4;
+  Result<double> fill_tolerance(double requested) const;
+
   // The plan for bands from..to of `source` (a source of `model`): which bands are stored, which
   // are computed exactly, which come from a spectrum fill, with the planner's estimates
   // (band_planner.hpp). Logged (info when it is estimated to take kLongComputation or more).

@@ -17,6 +17,7 @@ struct StreamWork {
   Selection selection;
   BandEncoding encoding = kDefaultBandEncoding;
   std::atomic<bool> cancelled{false};
+  double fill_tolerance = 0;  // Service::fill_tolerance of the request
   std::optional<ResolvedSource> resolved;
   // The plan of the bands still to come (Service::plan), made by the first job and again when
   // the stream's range grows past it (UpdateStreamRange).
@@ -29,6 +30,7 @@ std::optional<Result<BandReady>> BandJob::run() const {
     auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
     if (!resolved) return Result<BandReady>(resolved.error());
     work->resolved.emplace(std::move(*resolved));
+    work->resolved->source.fill_tolerance = work->fill_tolerance;
   }
   if (!work->plan || !work->plan->step_for(band) || !work->plan->step_for(last_band)) {
     auto plan = service->plan(*work->model, work->resolved->source, band, std::max(band, last_band));
@@ -151,6 +153,8 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   }
   auto encoding = wire::encoding_from_proto(request.encoding());
   if (!encoding) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, encoding.error().message);
+  auto tolerance = service_.fill_tolerance(request.tolerance());
+  if (!tolerance) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, tolerance.error().message);
   auto selection = wire::selection_from_proto(request.selection());
   if (!selection) return refuse(wire::to_proto(selection.error().code), selection.error().message);
   SelectionOptions selection_options;
@@ -172,6 +176,7 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   stream.work->model = model;
   stream.work->selection = std::move(*selection);
   stream.work->encoding = *encoding;
+  stream.work->fill_tolerance = *tolerance;
   stream.next_band = static_cast<int>(request.first_band());
   stream.last_band = static_cast<int>(request.last_band());
   stream.bytes_per_second = stream_rate(request.max_bytes_per_second());

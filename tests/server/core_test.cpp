@@ -399,6 +399,31 @@ TEST_F(CoreTest, SelectionsAreKeyedByTheirResolvedTriangles) {
   EXPECT_TRUE(whole[0].selection_hash().empty());
 }
 
+TEST_F(CoreTest, ALooserToleranceIsItsOwnResourceWithinItsBound) {
+  const SolidMesh knight = test::load_reference("knight-1k.ply");
+  const ModelFrame frame = *ModelFrame::around(knight.report.bbox);
+  const double scale = knight.report.volume / std::pow(frame.period(), 3);
+  const std::string target = "/v1/models/knight-1k/bands?from=0&to=12&encoding=float64&format=protobuf";
+  const Response plain = get(target);
+  const Response loose = get(target + "&tolerance=1e-8");
+  ASSERT_EQ(loose.result(), http::status::ok) << loose.body();
+  EXPECT_NE(loose[http::field::etag], plain[http::field::etag]) << "cached and revalidated per tolerance";
+  EXPECT_EQ(get(target + "&tolerance=1e-12")[http::field::etag], plain[http::field::etag]) << "the server's own";
+  EXPECT_EQ(get(target + "&tolerance=0")[http::field::etag], plain[http::field::etag]);
+  const auto bands = parse_band_list(loose.body());
+  ASSERT_EQ(bands.size(), 13u);
+  for (int b = 0; b <= 12; b += 4) {
+    const auto expected = test::library_band(knight.mesh, frame, b);
+    auto got = decode_band(bands[static_cast<std::size_t>(b)].payload(), BandEncoding::kFloat64, b);
+    ASSERT_TRUE(got.ok());
+    for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_LE(std::abs((*got)[i] - expected[i]), 1e-8 * scale);
+  }
+  expect_error(get(target + "&tolerance=1e-13"), http::status::bad_request, "invalid_argument");
+  expect_error(get(target + "&tolerance=1e-3"), http::status::bad_request, "invalid_argument");
+  expect_error(get(target + "&tolerance=abc"), http::status::bad_request, "invalid_argument");
+  expect_error(get(target + "&tolerance=nan"), http::status::bad_request, "invalid_argument");
+}
+
 TEST_F(CoreTest, StrongETagRevalidatesWith304) {
   const std::string target = "/v1/models/tetrahedron/bands?from=0&to=2";
   const Response first = get(target);

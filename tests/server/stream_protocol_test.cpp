@@ -1,6 +1,7 @@
 // StreamProtocol without sockets: a Driver plays the session (jobs run inline when asked,
 // frames are "written" when asked, a hand-moved clock) and records every action, so each rule
 // of docs/server.md "WebSocket" is checked on the actions themselves.
+#include <cmath>
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -229,6 +230,11 @@ TEST_F(StreamProtocolTest, EveryRefusalCarriesTheStreamIdAndItsCode) {
   auto* list = too_many.mutable_stream_request()->mutable_selection()->mutable_triangles();
   for (std::size_t i = 0; i <= service_->limits().max_selection_items; ++i) list->add_indices(0);
   expect_refusal(too_many, v1::ERROR_CODE_LIMIT);
+  for (double tolerance : {1e-13, 1e-3, -1e-8, std::nan("")}) {
+    auto bad_tolerance = stream_request(8, 0, 1);
+    bad_tolerance.mutable_stream_request()->set_tolerance(tolerance);
+    expect_refusal(bad_tolerance, v1::ERROR_CODE_INVALID_ARGUMENT);
+  }
   service_->begin_draining();
   expect_refusal(stream_request(7, 0, 1), v1::ERROR_CODE_OVERLOADED);
   EXPECT_EQ(open_slots(), 0);

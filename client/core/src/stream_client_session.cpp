@@ -163,6 +163,7 @@ void StreamClient::Impl::open_stream() {
   if (!active.req.selection.is_all()) wire::to_proto(active.req.selection, *r->mutable_selection());
   r->set_encoding(wire::to_proto(active.req.encoding));
   r->set_max_bytes_per_second(active.req.max_bytes_per_second);
+  r->set_tolerance(active.req.tolerance);
   active.phase = Phase::kStreaming;
   send(msg.SerializeAsString());
   set_state(StreamState::kStreaming, "streaming bands " + std::to_string(active.next_band) + ".." +

@@ -193,18 +193,25 @@ CostModel CostModel::calibrate(const SpectrumEngine& spectrum, int threads) {
 
 // ---- state ----
 
-const SpectrumEngine& BandPlanner::State::spectrum_engine() {
-  std::call_once(spectrum_once, [this] {
+const SpectrumEngine& BandPlanner::State::spectrum_engine(double tolerance) {
+  std::lock_guard lock(spectrum_mutex);
+  auto& engine = spectrum[tolerance];
+  if (!engine) {
     SpectrumOptions o;
-    o.tolerance = options.spectrum_tolerance > 0 ? options.spectrum_tolerance : 1e-12;
+    o.tolerance = tolerance;
     o.threads = options.eval.threads;
     o.fft_effort = options.spectrum_measure_fft ? nufft::FftEffort::kMeasure : nufft::FftEffort::kEstimate;
     // Fills are rare and a server should not hold a 0.5 GB grid between them.
     o.keep_fine_grids = false;
     o.fftw_wisdom_file = options.fftw_wisdom_file;
-    spectrum.emplace(std::move(o));
-  });
-  return *spectrum;
+    engine = std::make_unique<const SpectrumEngine>(std::move(o));
+  }
+  return *engine;
+}
+
+double BandPlanner::State::fill_tolerance(const ModelKey& key) const {
+  const double standard = options.spectrum_tolerance > 0 ? options.spectrum_tolerance : 1e-12;
+  return std::max(standard, key.fill_tolerance);
 }
 
 void BandPlanner::State::observe(PlanEngine engine, double estimated, double measured) {
@@ -289,10 +296,10 @@ std::shared_ptr<Prepared> BandPlanner::State::prepare(const ModelSource& source,
   return p;
 }
 
-double BandPlanner::State::spectrum_seconds(Prepared& p, const ModelSource& source, int K) {
-  // Under p.mutex (callers): the estimate is an O(4096) pass, memoised per K.
-  auto [it, inserted] = p.spectrum_estimates.try_emplace(K, 0.0);
-  if (inserted) it->second = spectrum_engine().estimated_seconds(*p.surface, source.frame, K, threads());
+double BandPlanner::State::spectrum_seconds(Prepared& p, const ModelSource& source, int K, double tolerance) {
+  // Under p.mutex (callers): the estimate is an O(T) pass, memoised per tolerance and K.
+  auto [it, inserted] = p.spectrum_estimates.try_emplace({tolerance, K}, 0.0);
+  if (inserted) it->second = spectrum_engine(tolerance).estimated_seconds(*p.surface, source.frame, K, threads());
   return it->second;
 }
 
@@ -314,7 +321,7 @@ void BandPlanner::set_cost_model(const CostModel& model) {
 }
 
 CostModel BandPlanner::calibrate() {
-  CostModel m = CostModel::calibrate(state_->spectrum_engine(), state_->threads());
+  CostModel m = CostModel::calibrate(state_->spectrum_engine(state_->fill_tolerance(ModelKey{})), state_->threads());
   set_cost_model(m);
   return m;
 }
@@ -336,8 +343,11 @@ Result<BandPlan> BandPlanner::plan(const ModelSource& source, const ModelKey& ke
   }
   State& s = *state_;
   Result<bool> valid = true;
-  auto p = s.prepare(source, key, key.text(), valid);
+  // Prepared models (surfaces, engines, derivation bases) are shared by every fill tolerance.
+  const ModelKey prepared_key = key.default_tolerance();
+  auto p = s.prepare(source, prepared_key, prepared_key.text(), valid);
   if (!valid) return valid.error();
+  const double tolerance = s.fill_tolerance(key);
   const CostModel cost = cost_model();
   const int threads = s.threads();
   std::lock_guard lock(p->mutex);
@@ -400,7 +410,7 @@ Result<BandPlan> BandPlanner::plan(const ModelSource& source, const ModelKey& ke
         if (kind[k] == PlanEngine::kExact || kind[k] == PlanEngine::kDerived) replaced += exact[k];
         if (K != b && K % 4 != 0 && K != cap) continue;
         if (replaced < s.options.min_fill_seconds) continue;
-        const double full = cost.spectrum_scale * s.spectrum_seconds(*p, source, K);
+        const double full = cost.spectrum_scale * s.spectrum_seconds(*p, source, K, tolerance);
         if (!(full * s.options.fill_margin < replaced)) continue;
         if (!(full <= s.options.fill_latency * (t + own))) continue;
         best = K;
@@ -428,9 +438,9 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
                                                        std::to_string(kMaxSupportedBand));
   }
   State& s = *state_;
-  const std::string key_text = key.text();
+  const ModelKey prepared_key = key.default_tolerance();
   Result<bool> valid = true;
-  auto p = s.prepare(source, key, key_text, valid);
+  auto p = s.prepare(source, prepared_key, prepared_key.text(), valid);
   if (!valid) return valid.error();
   PlanStep alone;
   if (!step || band < step->first || band > step->last) {
@@ -465,7 +475,7 @@ Result<BandPtr> BandPlanner::compute(const ModelSource& source, const ModelKey& 
       if (BandPtr stored = store.find(key, band)) return stored;
     }
     const auto fill_started = Clock::now();
-    auto grid = s.spectrum_engine().coefficients(*p->surface, source.frame, step->K);
+    auto grid = s.spectrum_engine(s.fill_tolerance(key)).coefficients(*p->surface, source.frame, step->K);
     if (grid) {
       s.observe(PlanEngine::kSpectrum, step->seconds, seconds_since(fill_started));
       BandPtr asked;

@@ -88,7 +88,10 @@ struct CoefficientCache::State {
   // A miss: the planner computes band `band` as `step` says (nullptr: a plan of it alone).
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, const PlanStep* step);
   // Memory, then disk (read back into memory); never computes. Hits counted when `count_hits`.
+  // A key with a loose fill_tolerance falls back to its default_tolerance() key.
   BandPtr lookup(const ModelKey& key, int b, bool count_hits);
+  // That key only; `origin` (when found) says memory or disk.
+  BandPtr lookup_exactly(const ModelKey& key, int b, bool count_hits, BandOrigin* origin = nullptr);
   // Into memory and disk; `keep_written_file`: an existing band file is left as it is (a fill's
   // other bands), else rewritten (put(), whose values may come from an edit).
   void store(const ModelKey& key, const BandPtr& values, bool keep_written_file);

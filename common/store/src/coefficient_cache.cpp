@@ -35,14 +35,24 @@ std::string ModelKey::text() const {
   s += " period=";
   append_number(s, period);
   s += " selection=" + selection_hash;
+  if (fill_tolerance > 0) {
+    s += " fill-tolerance=";
+    append_number(s, fill_tolerance);
+  }
   return s;
+}
+
+ModelKey ModelKey::default_tolerance() const {
+  ModelKey k = *this;
+  k.fill_tolerance = 0;
+  return k;
 }
 
 std::string ModelKey::digest() const { return sha1_hex(text()); }
 
 ModelKey model_key(const ModelSource& source) {
   return ModelKey{source.content_hash, source.frame.centre(), source.frame.period(), source.selection_hash,
-                  kCoefficientCacheFormatVersion};
+                  kCoefficientCacheFormatVersion, source.fill_tolerance > 0 ? source.fill_tolerance : 0.0};
 }
 
 Result<ModelSource> make_model_source(std::shared_ptr<const TriangleMesh> mesh, const ModelFrame& frame,
@@ -93,10 +103,12 @@ void CoefficientCache::State::memory_put_locked(const std::string& id, BandPtr v
 BandStoreView CoefficientCache::State::store_view() {
   BandStoreView made;
   made.contains = [this](const ModelKey& key, int b) {
-    const std::string text = key.text();
-    const std::string id = text + '#' + std::to_string(b);
-    std::lock_guard lock(mutex);
-    return memory.count(id) != 0 || (disk_enabled && disk.count(file_name(sha1_hex(text), b)) != 0);
+    auto stored = [&](const std::string& text) {
+      std::lock_guard lock(mutex);
+      return memory.count(text + '#' + std::to_string(b)) != 0 ||
+             (disk_enabled && disk.count(file_name(sha1_hex(text), b)) != 0);
+    };
+    return stored(key.text()) || (key.fill_tolerance > 0 && stored(key.default_tolerance().text()));
   };
   // No hit counts: the planner's look-ups (a derivation's base, a fill's race) are not requests.
   made.find = [this](const ModelKey& key, int b) { return lookup(key, b, false); };
@@ -120,6 +132,10 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
                                              const std::string& key_text, const std::string& digest, int band,
                                              const PlanStep* step, BandOrigin* origin) {
   const std::string id = key_text + '#' + std::to_string(band);
+  // A loose fill tolerance is served by the default key's band when that one is stored.
+  if (key.fill_tolerance > 0) {
+    if (BandPtr tight = lookup_exactly(key.default_tolerance(), band, true, origin)) return tight;
+  }
   std::shared_ptr<Flight> flight;
   bool leader = false;
   {
@@ -251,12 +267,19 @@ Result<std::vector<BandPtr>> CoefficientCache::bands(const ModelSource& source, 
 }
 
 BandPtr CoefficientCache::State::lookup(const ModelKey& key, int b, bool count_hits) {
+  // A loose tolerance's request is served by the default key's (tighter) band too.
+  if (BandPtr own = lookup_exactly(key, b, count_hits)) return own;
+  return key.fill_tolerance > 0 ? lookup_exactly(key.default_tolerance(), b, count_hits) : nullptr;
+}
+
+BandPtr CoefficientCache::State::lookup_exactly(const ModelKey& key, int b, bool count_hits, BandOrigin* origin) {
   const std::string text = key.text();
   const std::string id = text + '#' + std::to_string(b);
   {
     std::lock_guard lock(mutex);
     if (BandPtr hit = memory_get_locked(id)) {
       if (count_hits) ++stats.memory_hits;
+      if (origin) *origin = BandOrigin::kMemory;
       return hit;
     }
   }
@@ -266,6 +289,7 @@ BandPtr CoefficientCache::State::lookup(const ModelKey& key, int b, bool count_h
     std::lock_guard lock(mutex);
     if (count_hits) ++stats.disk_hits;
     memory_put_locked(id, loaded);
+    if (origin) *origin = BandOrigin::kDisk;
   }
   return loaded;
 }

@@ -11,6 +11,7 @@
 #include <optional>
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "chihat/exact/exact_frame_engine.hpp"
@@ -60,7 +61,7 @@ struct Prepared {
   bool validated = false;
   std::shared_ptr<const TriangleMesh> surface;  // closed: the mesh itself or the closed selection
   std::optional<ExactFrameEngine> engine;
-  std::map<int, double> spectrum_estimates;     // K -> SpectrumEngine::estimated_seconds (unscaled)
+  std::map<std::pair<double, int>, double> spectrum_estimates;  // (tolerance, K) -> estimated_seconds (unscaled)
   bool derivation_decided = false;
   std::optional<Derivation> derivation;
   std::size_t bytes = 0;
@@ -72,8 +73,8 @@ struct BandPlanner::State {
   explicit State(PlannerOptions o) : options(std::move(o)) {}
 
   const PlannerOptions options;
-  std::once_flag spectrum_once;
-  std::optional<SpectrumEngine> spectrum;
+  std::mutex spectrum_mutex;  // guards `spectrum`; the engines themselves are immutable
+  std::map<double, std::unique_ptr<const SpectrumEngine>> spectrum;  // by tolerance
 
   mutable std::mutex mutex;  // guards everything below
   CostModel cost;
@@ -83,13 +84,16 @@ struct BandPlanner::State {
   std::list<planner_detail::RecentSelection> recent_selections;  // back: most recent
   PlannerStats stats;
 
-  const SpectrumEngine& spectrum_engine();
+  // The fill engine of one tolerance (made on first use, kept: ~10 ms and a few KB each).
+  const SpectrumEngine& spectrum_engine(double tolerance);
+  // The tolerance of a key's fills: the options' spectrum_tolerance, or the key's looser one.
+  double fill_tolerance(const ModelKey& key) const;
   int threads() const;
   void observe(PlanEngine engine, double estimated, double measured);  // cost.observe under the lock
   std::shared_ptr<planner_detail::Prepared> prepare(const ModelSource& source, const ModelKey& key,
                                                     const std::string& key_text, Result<bool>& valid);
   void charge(planner_detail::Prepared& p, std::size_t bytes);
-  double spectrum_seconds(planner_detail::Prepared& p, const ModelSource& source, int K);
+  double spectrum_seconds(planner_detail::Prepared& p, const ModelSource& source, int K, double tolerance);
   // planner_derivation.cpp: picks a base among the recent selections (once per prepared
   // selection, under p.mutex) and registers the selection as a future base.
   void plan_derivation(planner_detail::Prepared& p, const ModelSource& source, const ModelKey& key);

@@ -581,6 +581,44 @@ TEST(CoefficientCache, ManyBandsOfAWholeModelComeFromFullSpectrumFills) {
   }
 }
 
+// A looser fill tolerance: its own key, its own (cheaper) fills within it, never served for the
+// default key; the default key's bands serve it.
+TEST(CoefficientCache, LooseFillTolerancesAreKeptApart) {
+  const int top = 32;
+  const ModelSource s = source_of(std::make_shared<const TriangleMesh>(test::reference_mesh("spot-6k.ply")));
+  ModelSource loose = s;
+  loose.fill_tolerance = 1e-8;
+  EXPECT_EQ(model_key(s).text().find("fill-tolerance"), std::string::npos);
+  EXPECT_NE(model_key(loose).text().find("fill-tolerance=1e-08"), std::string::npos);
+  EXPECT_EQ(model_key(loose).default_tolerance(), model_key(s));
+  CacheOptions options;
+  std::vector<std::string> computed;
+  options.on_compute = [&](const ModelKey& key, int) { computed.push_back(key.text()); };
+  CoefficientCache cache(options);
+  auto r = cache.bands(loose, 0, top);
+  ASSERT_TRUE(r) << r.error().message;
+  ASSERT_GE(cache.stats().spectrum_fills, 1u);
+  const double err = max_error_vs_exact(s, *r, {1, 2, top / 2, top});
+  EXPECT_LE(err, loose.fill_tolerance);
+  std::printf("[ spot-6k ] bands 0..%d at fill tolerance 1e-8: max |c - c_exact| = %.2e V/L^3\n", top, err);
+  // The default key computes its own band: the loose values are not served for it.
+  const std::size_t before = computed.size();
+  BandOrigin origin{};
+  auto exact = cache.band(s, top, &origin);
+  ASSERT_TRUE(exact);
+  EXPECT_EQ(origin, BandOrigin::kComputed);
+  ASSERT_EQ(computed.size(), before + 1);
+  EXPECT_EQ(computed.back(), model_key(s).text());
+  // A loose request is served by the default key's band (tighter is fine).
+  CoefficientCache second(options);
+  auto tight = second.band(s, 5);
+  ASSERT_TRUE(tight);
+  auto served = second.band(loose, 5, &origin);
+  ASSERT_TRUE(served);
+  EXPECT_EQ(origin, BandOrigin::kMemory);
+  EXPECT_EQ(served->get(), tight->get());
+}
+
 // Few bands or a small model stay on the exact engine, bit for bit.
 TEST(CoefficientCache, FewBandsStayExact) {
   const ModelSource s = source_of(small_mesh());

@@ -108,6 +108,7 @@ struct StreamRequestOptions {
   BandEncoding encoding = kDefaultBandEncoding;
   Selection selection{};                        // all: the whole model
   std::uint64_t max_bytes_per_second = 0;       // payload bytes; 0: no client limit
+  double tolerance = 0;                         // of full-spectrum bands, relative to V/L³; 0: the server's own
 };
 
 enum class StreamState : std::uint8_t {

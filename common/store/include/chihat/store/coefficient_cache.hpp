@@ -73,10 +73,17 @@ struct ModelKey {
   double period = 0;           // frame period L, mesh units
   std::string selection_hash;  // selection_hash(selection); "all" for the whole model
   std::uint32_t format_version = kCoefficientCacheFormatVersion;
+  // The tolerance of full-spectrum fills, relative to V/L³: 0, the planner's spectrum_tolerance
+  // (the default, tightest); > 0, a looser one asked for (ModelSource::fill_tolerance). Bands
+  // keyed with a loose tolerance are never served for the default key; the default key's bands
+  // serve loose requests too (CoefficientCache's look-ups fall back to default_tolerance()).
+  double fill_tolerance = 0;
 
-  // "chihat-bands v<version> mesh=<hash> centre=<x>,<y>,<z> period=<L> selection=<hash>",
-  // numbers in %.17g: equal texts ⇔ equal keys.
+  // "chihat-bands v<version> mesh=<hash> centre=<x>,<y>,<z> period=<L> selection=<hash>"
+  // [" fill-tolerance=<t>" when fill_tolerance > 0], numbers in %.17g: equal texts ⇔ equal keys.
   std::string text() const;
+  // This key with fill_tolerance 0.
+  ModelKey default_tolerance() const;
   // SHA-1 of text(), 40 hex digits (disk file names).
   std::string digest() const;
   friend bool operator==(const ModelKey&, const ModelKey&) = default;
@@ -91,6 +98,10 @@ struct ModelSource {
   ModelFrame frame;
   std::shared_ptr<const std::vector<std::uint32_t>> triangles;  // selected indices; null: every triangle
   std::string selection_hash = "all";
+  // Full-spectrum fills of this source within fill_tolerance·V/L³ (0: the planner's default).
+  // Only a tolerance looser than the planner's spectrum_tolerance makes a difference; the caller
+  // bounds it (the server: ServerLimits). Exact, volume and derived bands are exact whatever it is.
+  double fill_tolerance = 0;
 };
 
 // Builds a source: hashes the mesh (O(V + T)) and selects (selection.hpp). A selection that
