@@ -273,6 +273,19 @@ ExactFrameEngine& ExactFrameEngine::operator=(ExactFrameEngine&&) noexcept = def
 
 std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const Wavenumber> ks,
                                                                  const EvalOptions& options) const {
+  return evaluate(ks, options, kFanBelowSquaredK);
+}
+
+std::vector<std::complex<double>> ExactFrameEngine::surface_form_coefficients(std::span<const Wavenumber> ks,
+                                                                              const EvalOptions& options) const {
+  for (const Wavenumber& k : ks) {
+    if (k[0] == 0 && k[1] == 0 && k[2] == 0) throw std::invalid_argument("ExactFrameEngine: k = 0 has no surface form");
+  }
+  return evaluate(ks, options, 0);
+}
+
+std::vector<std::complex<double>> ExactFrameEngine::evaluate(std::span<const Wavenumber> ks, const EvalOptions& options,
+                                                             long fan_below_squared_k) const {
   std::vector<std::complex<double>> out(ks.size());
   std::vector<Wavenumber> fan_ks;
   std::vector<std::size_t> fan_slots, surface_slots;
@@ -284,7 +297,7 @@ std::vector<std::complex<double>> ExactFrameEngine::coefficients(std::span<const
       }
     }
     const long k2 = long(k[0]) * k[0] + long(k[1]) * k[1] + long(k[2]) * k[2];
-    if (k2 < kFanBelowSquaredK) {
+    if (k2 < fan_below_squared_k) {
       fan_ks.push_back(k);
       fan_slots.push_back(i);
     } else {

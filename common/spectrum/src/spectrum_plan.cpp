@@ -330,7 +330,7 @@ double SpectrumRun::band_points(int band) const {
 }
 
 // The low band's cost, three ways: direct sums over a coarse rule (~3 points per triangle), the
-// exact frame engine, or (top level only) a second, small NUFFT of a rule for K' = ⌈r⌉ with w = 16,
+// exact frame engine's surface form, or (top level only) a second, small NUFFT of a rule for K' = ⌈r⌉ with w = 16,
 // i.e. this engine on K'.
 double SpectrumRun::low_cost(double r, LowMethod* method) const {
   const double modes = low_modes(r);
@@ -344,12 +344,8 @@ double SpectrumRun::low_cost(double r, LowMethod* method) const {
   LowMethod m = LowMethod::kDirect;
   // Not for a part of a mesh: the fan's share of a part differs from the surface form's, and the
   // parts' sum is right only if every part uses the same form for a mode.
-  // The exact frame engine: its construction, then every canonical mode, those with |k|² < 4
-  // through its fan (~100× the cost per mode).
-  const double fan_modes = r * r > 3 ? 13 : (r * r > 2 ? 9 : (r > 1 ? 3 : 0));
-  const double exact = static_cast<double>(T_) * (SpectrumEngine::kFrameNsPerTriangle +
-                                                  std::max(0.0, modes - fan_modes) * SpectrumEngine::kFrameNsPerPair +
-                                                  fan_modes * SpectrumEngine::kExactNsPerPair);
+  // The exact frame engine (its surface form for every mode): its construction, then each mode.
+  const double exact = static_cast<double>(T_) * (SpectrumEngine::kFrameNsPerTriangle + modes * SpectrumEngine::kFrameNsPerPair);
   if (exact < best && !(options_.reference_volume > 0)) best = exact, m = LowMethod::kExact;
   if (depth_ == 0 && band >= 3 && band < K_) {
     const int nb_cells = nufft::fine_grid_size(2 * band + 1, options_.sigma, nufft::kMaxWidth);

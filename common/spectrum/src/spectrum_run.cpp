@@ -93,6 +93,38 @@ void PieceSource::spread_colored(const SpreadJob& job, double* grid) const {
   }
 }
 
+// c_k of `modes` (canonical, k ≠ 0, |k_i| <= box) by direct sums over a rule for the corner
+// `box`, with the low band's share of the tolerance.
+std::vector<std::complex<double>> SpectrumRun::direct_sums(std::span<const Wavenumber> modes, int box,
+                                                           std::size_t& points) const {
+  // Quadrature for the low band: spans and allowance at the band's corner, where the error,
+  // growing like |k|^{2n} against an allowance growing like |k|, is largest.
+  const double eps_low = kLowShare * tol_ * V_ * 2 * kPi * box / (L_ * error_area_);
+  const DuffyRuleChooser low_chooser(model_, 0.5 * eps_low);
+  const std::size_t chunks = static_cast<std::size_t>(threads_) * 4;
+  std::vector<std::vector<std::complex<double>>> acc(chunks);
+  std::vector<std::size_t> counted(chunks, 0);
+  tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+    acc[c].assign(3 * modes.size(), 0.0);
+    low_band_chunk(mesh_, centre_, L_, low_chooser, model_.rules(), box, modes, T_ * c / chunks, T_ * (c + 1) / chunks,
+                   acc[c], counted[c]);
+  });
+  std::vector<std::complex<double>> out(modes.size());
+  for (std::size_t mi = 0; mi < modes.size(); ++mi) {
+    std::complex<double> g[3] = {0, 0, 0};
+    for (std::size_t c = 0; c < chunks; ++c)
+      for (int d = 0; d < 3; ++d) g[d] += acc[c][3 * mi + static_cast<std::size_t>(d)];
+    const Wavenumber& k = modes[mi];
+    const double k2 = static_cast<double>(norm2(k[0], k[1], k[2]));
+    // c_k = i (k·G) / (2π|k|² L²).
+    const std::complex<double> dotkg = static_cast<double>(k[0]) * g[0] + static_cast<double>(k[1]) * g[1] +
+                                       static_cast<double>(k[2]) * g[2];
+    out[mi] = std::complex<double>(0, 1) * dotkg / (2 * kPi * k2 * L_ * L_);
+  }
+  for (std::size_t p : counted) points += p;
+  return out;
+}
+
 // The canonical modes with |k| < k_req and their c_k by the chosen method.
 Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
   LowBand low;
@@ -108,10 +140,6 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
       }
   stats_.low_band_modes = low.modes.size();
   if (low.modes.empty()) return low;
-  // Quadrature for the low band: spans and allowance at the band's corner, where the error,
-  // growing like |k|^{2n} against an allowance growing like |k|, is largest.
-  const double eps_low = kLowShare * tol_ * V_ * 2 * kPi * low_box / (L_ * error_area_);
-  const DuffyRuleChooser low_chooser(model_, 0.5 * eps_low);
   if (choice.low_method == LowMethod::kNufft) {
     // The band |k|∞ <= ⌈k_req⌉ by this engine on a small grid (its own low band, if any, by
     // direct sums): every value meets the tolerance, and it uses a rule for ⌈k_req⌉, not K.
@@ -123,33 +151,14 @@ Result<LowBand> SpectrumRun::low_band(const WidthChoice& choice) {
     stats_.low_band_nufft = true;
     stats_.low_band_points = inner.points;
   } else if (choice.low_method == LowMethod::kExact) {
+    // A closed mesh here (parts never take this method). The surface form for every mode: the
+    // fan for |k|² < 4 would cost ~100× per mode (0.9 s for igea-269k's 13), and the surface
+    // form's few lost digits there (~1e−15·V) are far inside the tolerance.
     stats_.low_band_exact = true;
-    // A closed mesh here (parts never take this method): the frame engine's values equal the
-    // fan's to rounding at ~1 % of its cost per mode.
     const ExactFrameEngine engine(mesh_, frame_, low_box);
-    low.c = engine.coefficients(low.modes, {.threads = threads_});
+    low.c = engine.surface_form_coefficients(low.modes, {.threads = threads_});
   } else {
-    const std::size_t chunks = static_cast<std::size_t>(threads_) * 4;
-    std::vector<std::vector<std::complex<double>>> acc(chunks);
-    std::vector<std::size_t> points(chunks, 0);
-    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
-      acc[c].assign(3 * low.modes.size(), 0.0);
-      low_band_chunk(mesh_, centre_, L_, low_chooser, model_.rules(), low_box, low.modes, T_ * c / chunks,
-                     T_ * (c + 1) / chunks, acc[c], points[c]);
-    });
-    low.c.assign(low.modes.size(), 0.0);
-    for (std::size_t mi = 0; mi < low.modes.size(); ++mi) {
-      std::complex<double> g[3] = {0, 0, 0};
-      for (std::size_t c = 0; c < chunks; ++c)
-        for (int d = 0; d < 3; ++d) g[d] += acc[c][3 * mi + static_cast<std::size_t>(d)];
-      const Wavenumber& k = low.modes[mi];
-      const double k2 = static_cast<double>(norm2(k[0], k[1], k[2]));
-      // c_k = i (k·G) / (2π|k|² L²).
-      const std::complex<double> dotkg = static_cast<double>(k[0]) * g[0] + static_cast<double>(k[1]) * g[1] +
-                                         static_cast<double>(k[2]) * g[2];
-      low.c[mi] = std::complex<double>(0, 1) * dotkg / (2 * kPi * k2 * L_ * L_);
-    }
-    for (std::size_t p : points) stats_.low_band_points += p;
+    low.c = direct_sums(low.modes, low_box, stats_.low_band_points);
   }
   return low;
 }

@@ -7,10 +7,12 @@
 // one run per thread; its parallel stages use the caller's oneTBB arena.
 
 #include <chrono>
+#include <complex>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include "chihat/exact/model_frame.hpp"
@@ -106,6 +108,7 @@ class SpectrumRun {
   WidthChoice choose_width() const;
   Result<nufft::GridOptions> choose_grids();
   Result<LowBand> low_band(const WidthChoice& choice);
+  std::vector<std::complex<double>> direct_sums(std::span<const Wavenumber> modes, int box, std::size_t& points) const;
   void assemble(const nufft::Type1Modes& modes, const LowBand& low, double k_req, CoefficientGrid& out) const;
 
   const TriangleMesh& mesh_;

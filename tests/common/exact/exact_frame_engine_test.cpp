@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <random>
+#include <stdexcept>
 
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/mesh_check.hpp"
@@ -45,6 +46,36 @@ TEST(ExactFrameEngine, MatchesTheFanOnReferenceSolids) {
     std::printf("[ frame engine ] %-20s bands 0..10: max |c - c_fan|·L³/V = %.2e\n", name, e);
     EXPECT_LT(e, 1e-13) << name;
   }
+}
+
+// The surface form at the smallest wavenumbers (which coefficients() sends to the fan) loses a
+// few digits to cancellation, and stays far inside the spectrum engine's tolerances.
+TEST(ExactFrameEngine, SurfaceFormAtTheSmallestWavenumbersStaysCloseToTheFan) {
+  std::vector<Wavenumber> ks;
+  for (int b = 1; b <= 2; ++b) {
+    const auto band = band_wavenumbers(b);
+    ks.insert(ks.end(), band.begin(), band.end());
+  }
+  for (const char* name : {"unit-cube.off", "tetrahedron.off", "icosphere2.off", "torus-32x16.off", "polycube-t.off",
+                           "knight-1k.ply", "spot-6k.ply", "plate-holes-1k.ply"}) {
+    auto solid = load_solid(test::data_dir() / "reference" / name);
+    ASSERT_TRUE(solid) << solid.error().message;
+    auto frame = ModelFrame::around(bounding_box(solid->mesh));
+    ASSERT_TRUE(frame);
+    const ExactTransform fan(solid->mesh);
+    const auto expected = fourier_coefficients(fan, *frame, ks);
+    const ExactFrameEngine engine(solid->mesh, *frame, 2);
+    const auto got = engine.surface_form_coefficients(ks);
+    const double l3 = frame->period() * frame->period() * frame->period();
+    double worst = 0;
+    for (std::size_t i = 0; i < ks.size(); ++i) worst = std::max(worst, std::abs(got[i] - expected[i]) * l3 / fan.volume());
+    std::printf("[ frame engine ] %-20s surface form, bands 1..2: max |c - c_fan|·L³/V = %.2e\n", name, worst);
+    EXPECT_LT(worst, 1e-13) << name;
+  }
+  const ExactFrameEngine engine(load_solid(test::data_dir() / "reference" / "tetrahedron.off")->mesh,
+                                *ModelFrame::around({{0, 0, 0}, {1, 1, 1}}), 2);
+  const Wavenumber zero[1] = {{0, 0, 0}};
+  EXPECT_THROW(engine.surface_form_coefficients(zero), std::invalid_argument);
 }
 
 // Bands 16-64 put coarse meshes' triangles on all three paths (series, divided difference, mixed

@@ -55,6 +55,12 @@ class ExactFrameEngine {
   // c_k for each k (|k_a| <= max_band + 1, else std::out_of_range).
   std::vector<std::complex<double>> coefficients(std::span<const Wavenumber> ks,
                                                  const EvalOptions& options = {}) const;
+  // The same through the surface form for every k, also |k|² < kFanBelowSquaredK, at the
+  // surface form's cost per mode (~1 % of the fan's): a few digits fewer there (cancellation of
+  // O(S·L/V) terms; measured <= 3e−15·V on the reference meshes at |k| = 1), for callers whose
+  // tolerance allows it (the spectrum engine's low band). k = 0: std::invalid_argument.
+  std::vector<std::complex<double>> surface_form_coefficients(std::span<const Wavenumber> ks,
+                                                              const EvalOptions& options = {}) const;
 
   int max_band() const { return max_band_; }
   std::size_t triangle_count() const { return triangle_count_; }
@@ -64,6 +70,9 @@ class ExactFrameEngine {
   static const char* kernel_isa();
 
  private:
+  std::vector<std::complex<double>> evaluate(std::span<const Wavenumber> ks, const EvalOptions& options,
+                                             long fan_below_squared_k) const;
+
   ModelFrame frame_;
   int max_band_ = 0;
   int component_limit_ = 0;  // max_band + 2: |k_a| below it (the contract; nothing is tabulated by k)

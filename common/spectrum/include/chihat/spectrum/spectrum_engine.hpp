@@ -167,7 +167,7 @@ class SpectrumEngine {
   static constexpr double kSpreadNsPerCell = 0.30;    // per point per w³ (three components)
   static constexpr double kFftNsPerCellLog = 0.25;    // per cell per log2(cells), three r2c
   static constexpr double kPointNs = 30;              // per quadrature node besides spreading
-  static constexpr double kLowNsPerPointMode = 4;     // direct low-band sum
+  static constexpr double kLowNsPerPointMode = 12;    // direct low-band sum (was 4: measured 3× that, 2026-12-18)
 
  private:
   Result<CoefficientGrid> compute(const TriangleMesh& mesh, const ModelFrame& frame, int K, SpectrumStats* stats,
