@@ -12,6 +12,7 @@ add_executable(chihat_tests
   common/mesh/mesh_io_test.cpp
   common/mesh/mesh_io_bad_input_test.cpp
   common/mesh/mesh_check_test.cpp
+  common/mesh/solid_check_test.cpp
   common/tools/tool_test.cpp
   common/mesh/openmesh_crosscheck_test.cpp
   common/exact/exact_frame_engine_test.cpp

@@ -11,6 +11,7 @@ chihat_core_library(mesh
   src/io/ply.cpp
   src/io/stl.cpp
   src/mesh_check.cpp
+  src/solid_check.cpp
   src/mesh_distance.cpp
   src/mesh_edit.cpp
   src/selection.cpp

@@ -15,6 +15,7 @@
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/mesh_io.hpp"
+#include "chihat/mesh/solid_check.hpp"
 #include "chihat/base/result.hpp"
 #include "recon_commands.hpp"
 
@@ -76,9 +77,16 @@ chihat::Result<chihat::SolidMesh> load(const std::string& path, bool quiet) {
   return solid;
 }
 
-int run_info(const std::string& path, bool json) {
+int run_info(const std::string& path, bool json, bool allow_overlaps) {
   auto solid = load(path, json);
   if (!solid) return fail(solid.error().message);
+  // Closed and oriented is not enough: shells inside or through each other are refused too
+  // (chihat/mesh/solid_check.hpp), unless --allow-overlaps accepts them with a warning.
+  if (auto once = chihat::require_solid(solid->mesh, path); !once) {
+    if (!allow_overlaps) return fail(once.error().message + " (--allow-overlaps accepts it anyway)");
+    solid->report.warnings.push_back(once.error().message + " (accepted: --allow-overlaps)");
+    std::cerr << "chihat: warning: " << solid->report.warnings.back() << "\n";
+  }
   const chihat::MeshReport& r = solid->report;
   char buf[512];
   if (json) {
@@ -172,6 +180,9 @@ int main(int argc, char** argv) {
   auto* info = app.add_subcommand("info", "Validate a mesh and print its statistics (exit 1 if invalid).");
   info->add_option("MESH", info_path, "Mesh file (.obj .off .ply .stl)")->required();
   info->add_flag("--json", info_json, "One JSON object instead of a table");
+  bool info_allow_overlaps = false;
+  info->add_flag("--allow-overlaps", info_allow_overlaps,
+                 "Accept shells inside or through each other (a warning instead of exit 1)");
 
   std::string eval_path, omega_file;
   std::vector<std::string> omegas;
@@ -191,7 +202,7 @@ int main(int argc, char** argv) {
     // --help and --version exit 0; every usage error exits 2, whatever CLI11's own code is.
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
-  if (*info) return run_info(info_path, info_json);
+  if (*info) return run_info(info_path, info_json, info_allow_overlaps);
   if (*eval) return run_eval(eval_path, omegas, omega_file, threads);
   if (const int rc = chihat::tool::run_recon_commands(*recon); rc >= 0) return rc;
   return kExitUsage;

@@ -75,6 +75,30 @@ TEST(Tool, InvalidInputGivesOneLineAndExitOne) {
   EXPECT_NE(usage.out.find("'x'"), std::string::npos) << usage.out;
 }
 
+// The same cube listed twice is closed and oriented but counts its inside twice (issue 21): exit
+// 1 with the reason, or a warning and exit 0 with --allow-overlaps.
+TEST(Tool, InfoRefusesOverlappingShellsUnlessAllowed) {
+  const auto path = std::filesystem::temp_directory_path() / "chihat_tool_test_twice.off";
+  {
+    std::ofstream out(path);
+    out << "OFF\n16 24 0\n";
+    for (int copy = 0; copy < 2; ++copy) out << "0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n";
+    const int faces[12][3] = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                              {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
+    for (int copy = 0; copy < 2; ++copy) {
+      for (const auto& f : faces) out << "3 " << f[0] + 8 * copy << ' ' << f[1] + 8 * copy << ' ' << f[2] + 8 * copy << "\n";
+    }
+  }
+  const test::ToolRun r = test::run_tool("info " + path.string());
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("not a solid: shell"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("duplicate shell"), std::string::npos) << r.out;
+  const test::ToolRun allowed = test::run_tool("info --allow-overlaps " + path.string());
+  EXPECT_EQ(allowed.status, 0) << allowed.out;
+  EXPECT_NE(allowed.out.find("warning"), std::string::npos) << allowed.out;
+  std::filesystem::remove(path);
+}
+
 // CLI11 has its own exit codes (105, 106, 109, ...); the tool promises 2 for every usage error.
 TEST(Tool, EveryUsageErrorExitsTwo) {
   for (const char* args : {"--no-such-flag", "info", "eval " /* missing MESH */, "frobnicate x",
