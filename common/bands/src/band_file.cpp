@@ -1,8 +1,12 @@
 #include "chihat/bands/band_file.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <system_error>
 
 #include "chihat/base/atomic_file.hpp"
@@ -218,9 +222,18 @@ Result<bool> save_bands(const ModelBands& bands, const std::filesystem::path& pa
 
 Result<ModelBands> load_bands(const std::filesystem::path& path) {
   const std::string name = path.string();
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(path, ec);
-  if (ec) return make_error(ErrorCode::kIo, name + ": cannot read: " + ec.message());
+  // O_NONBLOCK and fstat, not a stat then an open: a FIFO (or device) under the file's name must
+  // neither block the reader waiting for a writer nor be read; the check is on what was opened.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) return make_error(ErrorCode::kIo, name + ": cannot open: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) return make_error(ErrorCode::kIo, name + ": cannot read: " + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) return make_error(ErrorCode::kIo, name + ": not a regular file");
+  const auto size = static_cast<std::uint64_t>(st.st_size);
   // The largest valid file: every band up to kMaxSupportedBand in float64 with the longest key.
   static const std::size_t largest =
       band_file_size(BandEncoding::kFloat64, kMaxBandFileKeyBytes, 0, kMaxSupportedBand + 1);
@@ -228,11 +241,14 @@ Result<ModelBands> load_bands(const std::filesystem::path& path) {
     return make_error(ErrorCode::kLimit, name + ": " + std::to_string(size) + " bytes, larger than any band file (" +
                                              std::to_string(largest) + ")");
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return make_error(ErrorCode::kIo, name + ": cannot open");
   std::string bytes(static_cast<std::size_t>(size), '\0');
-  in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  if (static_cast<std::size_t>(in.gcount()) != bytes.size()) return make_error(ErrorCode::kIo, name + ": read error");
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::read(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return make_error(ErrorCode::kIo, name + ": read error");
+    done += static_cast<std::size_t>(n);
+  }
   return decode_band_file(bytes, name);
 }
 

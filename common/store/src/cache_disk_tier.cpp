@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
+#include <complex>
 #include <cstdio>
 #include <cstring>
 #include <random>
@@ -114,6 +116,33 @@ std::vector<std::string> CoefficientCache::State::disk_evict_locked() {
   return problems;
 }
 
+// A file can pass every check of its format — a forged one carries a recomputed checksum — and
+// still hold values no solid has: a whole model's coefficients satisfy |c_k| <= c_0 = V/L³ <= 1
+// (|F(ω)| <= V; the solid lies in its period cube), with c_0 itself when band 0 is in memory.
+// A value above the bound is damage, never data. (Selections' fans have no such simple bound.)
+bool CoefficientCache::State::within_bound_of_solid(const ModelKey& key, const std::string& key_text,
+                                                    const BandValues& values, std::string& reason) {
+  if (key.selection_hash != "all") return true;
+  double bound = 1;
+  if (values.band != 0) {
+    std::lock_guard lock(mutex);
+    if (BandPtr zero = memory_get_locked(key_text + "#0"); zero && !zero->values.empty()) {
+      bound = std::abs(zero->values[0]);
+    }
+  }
+  const double limit = bound * (1 + 1e-9);
+  for (std::size_t i = 0; i < values.values.size(); ++i) {
+    if (!(std::abs(values.values[i]) <= limit)) {
+      char text[160];
+      std::snprintf(text, sizeof text, "coefficient #%zu has |c| = %.6g, above the bound V/L^3 = %.6g of its solid", i,
+                    std::abs(values.values[i]), bound);
+      reason = text;
+      return false;
+    }
+  }
+  return true;
+}
+
 BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::string& key_text, const std::string& digest,
                                            int band) {
   const std::string name = file_name(digest, band);
@@ -158,6 +187,7 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
   }
   EntryProblem problem = EntryProblem::kDamaged;
   std::optional<BandValues> decoded = decode(bytes, key, key_text, band, problem, reason);
+  if (decoded && !within_bound_of_solid(key, key_text, *decoded, reason)) decoded.reset();
   if (!decoded) {
     const bool damaged = problem == EntryProblem::kDamaged;
     report("coefficient cache: " + path.string() + (damaged ? ": damaged file (" : ": outdated file (") + reason +

@@ -83,6 +83,9 @@ struct CoefficientCache::State {
   void disk_forget_locked(const std::string& name);
   std::vector<std::string> disk_evict_locked();
   BandPtr disk_load(const ModelKey& key, const std::string& key_text, const std::string& digest, int band);
+  // disk_load's check of decoded values against the bound of a solid (false: `reason` says why).
+  bool within_bound_of_solid(const ModelKey& key, const std::string& key_text, const BandValues& values,
+                             std::string& reason);
   void disk_store(const ModelKey& key, const std::string& key_text, const std::string& digest,
                   const BandValues& values);
   // A miss: the planner computes band `band` as `step` says (nullptr: a plan of it alone).

@@ -403,6 +403,47 @@ TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
   EXPECT_TRUE(std::filesystem::is_regular_file(band_file(dir.path(), s, 1))) << "rewritten as a band file";
 }
 
+// A forged file of finite values with a recomputed checksum (issue 21): values above the bound
+// |c_k| <= c_0 = V/L³ of a whole model are damage — reported, deleted, recomputed.
+TEST(CoefficientCache, ForgedValuesAboveTheSolidsBoundAreRefused) {
+  TempDir dir;
+  const ModelSource s = source_of(small_mesh());
+  CacheOptions options;
+  options.disk_directory = dir.path();
+  double c0 = 0;
+  {
+    CoefficientCache cache(options);
+    auto r = cache.bands(s, 0, 2);
+    ASSERT_TRUE(r);
+    c0 = std::abs((*r)[0]->values[0]);
+  }
+  ASSERT_LT(c0, 0.5);
+  {
+    const auto path = band_file(dir.path(), s, 2);
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    in.close();
+    const double forged = 0.75;  // finite, below 1, above this solid's c_0
+    const std::size_t first_value = bytes.size() - 20 - 16 * band_size(2);
+    std::memcpy(bytes.data() + first_value, &forged, sizeof forged);
+    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  Diagnostics log;
+  options.diagnostics = log.sink();
+  CoefficientCache cache(options);
+  std::vector<BandOrigin> origins;
+  auto r = cache.bands(s, 0, 2, [&](int, BandOrigin o) { origins.push_back(o); });
+  ASSERT_TRUE(r);
+  EXPECT_EQ(origins, (std::vector<BandOrigin>{BandOrigin::kDisk, BandOrigin::kDisk, BandOrigin::kComputed}));
+  for (const auto& c : (*r)[2]->values) EXPECT_LE(std::abs(c), c0);
+  EXPECT_EQ(cache.stats().corrupt_files, 1u);
+  ASSERT_EQ(log.lines.size(), 1u);
+  EXPECT_NE(log.lines[0].find("above the bound V/L^3"), std::string::npos) << log.lines[0];
+}
+
 TEST(CoefficientCache, DiskBudgetEvictsOldestFilesFirst) {
   const ModelSource s = source_of(small_mesh());
   std::vector<std::uintmax_t> file_size(6);
