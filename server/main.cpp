@@ -135,6 +135,17 @@ void add_limit_flags(CLI::App& app, ServerFlags& f) {
   g->add_option("--max-connections", limits.max_connections, "Most open connections")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  g->add_option("--max-connections-per-address", limits.max_connections_per_address,
+                "Most open connections from one client address")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  g->add_option("--max-streams-per-address", limits.max_streams_per_address, "Most open streams from one client address")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  g->add_option("--max-queued-per-address", limits.max_queued_computations_per_address,
+                "Most HTTP computations queued for one client address")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   g->add_option("--rate-limit", limits.requests_per_second, "Requests and stream opens per second per client IP (0: off)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

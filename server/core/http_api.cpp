@@ -23,7 +23,8 @@ bool is_write(http::verb method) {
 
 // Dispatch by path and method: the endpoint table of docs/server.md, in one place so that each
 // path's allowed methods read together.
-Response route(Service& service, const Request& request, const Target& target) {
+std::optional<Response> route(Service& service, const Request& request, const Target& target,
+                              const RequestContext& context, Pass pass) {
   const auto& s = target.segments;
   const http::verb method = request.method();
   const bool get = method == http::verb::get || method == http::verb::head;
@@ -90,9 +91,12 @@ Response route(Service& service, const Request& request, const Target& target) {
     return method == http::verb::patch ? patch_model(service, request, target, model)
                                        : get_model(service, request, target, model);
   }
-  if (s[3] == "bands") return get_bands(service, request, target, model);
-  if (s[3] == "coefficient") return get_coefficient(service, request, target, model);
-  if (s[3] == "filtered") return get_filtered(service, request, target, model);
+  if (s[3] == "bands") return get_bands(service, request, target, model, context, pass);
+  if (s[3] == "coefficient") return get_coefficient(service, request, target, model, pass);
+  if (s[3] == "filtered") {
+    if (pass == Pass::kStoreOnly) return std::nullopt;  // a reconstruction computes
+    return get_filtered(service, request, target, model);
+  }
   return error_response(service, request, http::status::not_found, error_code::kNotFound, "no such endpoint");
 }
 
@@ -193,26 +197,45 @@ bool needs_computation_thread(const Request& request) {
   return ends_with("/bands") || ends_with("/coefficient") || ends_with("/filtered") || path == "/v1/transfer";
 }
 
-Response handle_request(Service& service, const Request& request, const RequestContext& /*context*/) {
+namespace {
+
+std::optional<Response> serve(Service& service, const Request& request, const RequestContext& context, api::Pass pass) {
   std::string problem;
   auto target = parse_target({request.target().data(), request.target().size()}, problem);
-  Response response = target ? [&] {
+  std::optional<Response> response = target ? [&]() -> std::optional<Response> {
     try {
-      return api::route(service, request, *target);
+      return api::route(service, request, *target, context, pass);
     } catch (const std::exception& e) {
       // Out of memory or a library bug: the client gets a 500 and the server keeps serving.
       return error_response(service, request, http::status::internal_server_error, error_code::kInternal, e.what());
     }
   }()
-                             : error_response(service, request, http::status::bad_request, error_code::kBadRequest, problem);
-  if (!service.ready()) response.keep_alive(false);
+                                            : error_response(service, request, http::status::bad_request,
+                                                             error_code::kBadRequest, problem);
+  if (!response) return response;
+  if (!service.ready()) response->keep_alive(false);
   if (request.method() == http::verb::head) {
     // HEAD: the GET headers, Content-Length included, without the body.
-    response.prepare_payload();
-    const auto length = response.body().size();
-    response.body().clear();
-    response.content_length(length);
+    response->prepare_payload();
+    const auto length = response->body().size();
+    response->body().clear();
+    response->content_length(length);
   }
+  return response;
+}
+
+}  // namespace
+
+Response handle_request(Service& service, const Request& request, const RequestContext& context) {
+  return *serve(service, request, context, api::Pass::kCompute);
+}
+
+std::optional<Response> answer_from_store(Service& service, const Request& request, const RequestContext& context) {
+  // Uploads, edits and transfers always compute (and writes are not to be answered twice).
+  const http::verb method = request.method();
+  if (method != http::verb::get && method != http::verb::head) return std::nullopt;
+  auto response = serve(service, request, context, api::Pass::kStoreOnly);
+  if (response) service.metrics().http_store_answers.fetch_add(1);
   return response;
 }
 

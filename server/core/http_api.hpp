@@ -14,9 +14,12 @@
 // {"code", "message"} body for errors.
 // Thread safety: the functions may run concurrently; Service is thread-safe.
 
+#include <atomic>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 
 #include <boost/beast/http/message.hpp>
 #include <boost/beast/http/status.hpp>
@@ -31,7 +34,13 @@ using Request = http::request<http::string_body>;
 using Response = http::response<http::string_body>;
 
 struct RequestContext {
-  std::string client_address;  // the peer IP, the rate limiter's key
+  RequestContext(std::string address = {}, std::shared_ptr<const std::atomic<bool>> gone = nullptr)
+      : client_address(std::move(address)), client_gone(std::move(gone)) {}
+  std::string client_address;  // the peer IP, the rate limiter's and the shares' key
+  // Set by the network layer once the client has closed its connection: a request still running
+  // stops between bands (its answer would never be read). Null: the client is never gone.
+  std::shared_ptr<const std::atomic<bool>> client_gone;
+  bool gone() const { return client_gone && client_gone->load(); }
 };
 
 // The path the WebSocket upgrade is accepted on.
@@ -78,6 +87,13 @@ std::size_t body_limit(const Service& service, const Request& request);
 bool needs_computation_thread(const Request& request);
 
 Response handle_request(Service& service, const Request& request, const RequestContext& context);
+
+// The store lane's pass (compute_pool.hpp, submit_store) over a request that
+// needs_computation_thread: its answer when it needs no computation — every band it asks for is
+// stored (memory or cache directory), or it is refused (400, 404, 304, ...) — and nullopt when it
+// would compute (a band missing, a reconstruction, an upload or edit). Never computes, so that a
+// request for cached data is answered however busy the computation threads are. O(values).
+std::optional<Response> answer_from_store(Service& service, const Request& request, const RequestContext& context);
 
 // The body of a 101-less refusal of a WebSocket upgrade, or nullopt when the upgrade may go on
 // (path, subprotocol, origin, draining and stream capacity are checked).

@@ -95,7 +95,8 @@ std::optional<Response> refuse_band_range(const Service& service, const Request&
 
 }  // namespace
 
-Response get_bands(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
+std::optional<Response> get_bands(Service& service, const Request& request, const Target& target,
+                                  const ModelPtr& model, const RequestContext& context, Pass pass) {
   const ServerLimits& limits = service.limits();
   if (auto refused = refuse_unknown_parameters(service, request, target,
                                                {"from", "to", "selection", "encoding", "format", "content_hash"})) {
@@ -149,16 +150,30 @@ Response get_bands(Service& service, const Request& request, const Target& targe
   set.encoding = encoding;
   set.from = from;
   set.to = to;
-  auto plan = service.plan(*model, resolved->source, from, to);
-  if (!plan) return from_error(service, request, plan.error());
-  for (int b = from; b <= to; ++b) {
-    if (!service.ready()) {
-      return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
-                            "server is shutting down");
+  if (pass == Pass::kStoreOnly) {
+    // All stored, or the computation threads' turn (nothing is planned here).
+    for (int b = from; b <= to; ++b) {
+      BandPtr stored = service.stored_band(*model, resolved->source, b);
+      if (!stored) return std::nullopt;
+      set.bands.push_back(std::move(stored));
     }
-    auto band = service.band(*model, resolved->source, b, plan->step_for(b));
-    if (!band) return from_error(service, request, band.error());
-    set.bands.push_back(std::move(*band));
+  } else {
+    auto plan = service.plan(*model, resolved->source, from, to);
+    if (!plan) return from_error(service, request, plan.error());
+    for (int b = from; b <= to; ++b) {
+      if (!service.ready()) {
+        return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
+                              "server is shutting down");
+      }
+      // Nobody will read the answer: the bands computed so far stay cached, the rest is not computed.
+      if (context.gone()) {
+        return error_response(service, request, http::status::service_unavailable, error_code::kUnavailable,
+                              "client closed the connection");
+      }
+      auto band = service.band(*model, resolved->source, b, plan->step_for(b));
+      if (!band) return from_error(service, request, band.error());
+      set.bands.push_back(std::move(*band));
+    }
   }
   auto body = render_bands(set, *format);
   if (!body) return from_error(service, request, body.error());
@@ -170,7 +185,8 @@ Response get_bands(Service& service, const Request& request, const Target& targe
   return r;
 }
 
-Response get_coefficient(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
+std::optional<Response> get_coefficient(Service& service, const Request& request, const Target& target,
+                                        const ModelPtr& model, Pass pass) {
   if (auto refused = refuse_unknown_parameters(service, request, target, {"k", "selection"})) {
     return std::move(*refused);
   }
@@ -205,6 +221,7 @@ Response get_coefficient(Service& service, const Request& request, const Target&
       cached = true;
     }
   }
+  if (!cached && pass == Pass::kStoreOnly) return std::nullopt;
   if (!cached) {
     std::vector<std::uint32_t> all;
     std::span<const std::uint32_t> picked;

@@ -18,10 +18,18 @@ namespace chihat::server::api {
 Response get_models(Service& service, const Request& request, const Target& target);
 Response get_model(Service& service, const Request& request, const Target& target, const ModelPtr& model);
 
-// http_bands.cpp: GET /v1/models/{id}/bands (O(values), computing missing bands) and
-// /coefficient (O(T) on a cache miss).
-Response get_bands(Service& service, const Request& request, const Target& target, const ModelPtr& model);
-Response get_coefficient(Service& service, const Request& request, const Target& target, const ModelPtr& model);
+// How an endpoint that may compute is run: kCompute on a computation thread, computing what is
+// missing; kStoreOnly on the store lane (answer_from_store), answering from stored bands only and
+// returning nullopt where it would compute.
+enum class Pass { kCompute, kStoreOnly };
+
+// http_bands.cpp: GET /v1/models/{id}/bands (O(values), computing missing bands; a request whose
+// client is gone stops between bands) and /coefficient (O(T) on a cache miss). Under kCompute
+// the answer is always there.
+std::optional<Response> get_bands(Service& service, const Request& request, const Target& target,
+                                  const ModelPtr& model, const RequestContext& context, Pass pass);
+std::optional<Response> get_coefficient(Service& service, const Request& request, const Target& target,
+                                        const ModelPtr& model, Pass pass);
 
 // http_writes.cpp: PUT (upload, O(file)), PATCH (edit, O(changed triangles) per cached band)
 // and DELETE of /v1/models/{id}.

@@ -5,10 +5,12 @@
 #include <cctype>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/mesh_io.hpp"
+#include "chihat/mesh/solid_check.hpp"
 #include "chihat/store/model_edit.hpp"
 #include "core/http_endpoints.hpp"
 #include "core/http_response.hpp"
@@ -98,10 +100,62 @@ Result<MeshEdit> parse_edit(std::string_view body) {
   return edit;
 }
 
+// The upload limits applied to the result of an edit: a PATCH may not make a model that no PUT
+// could have uploaded — at most max_triangles_per_model triangles, the upload's vertex bound, and
+// a size within max_upload_bytes in the most compact form an upload could take (binary PLY:
+// float32 vertices, 12 bytes each; triangles as a count byte and three uint32, 13 bytes each).
+// Checked on the counts an edit announces before it is applied (so no oversized mesh is built)
+// and on the mesh it produced. O(1).
+std::optional<Response> refuse_over_upload_limits(Service& service, const Request& request, std::size_t vertices,
+                                                  std::size_t triangles) {
+  const ServerLimits& limits = service.limits();
+  const MeshLimits upload = upload_limits(limits);
+  std::string problem;
+  if (triangles > upload.max_triangles) {
+    problem = "the edit leaves " + std::to_string(triangles) + " triangles, at most " +
+              std::to_string(upload.max_triangles) + " allowed";
+  } else if (vertices > upload.max_vertices) {
+    problem = "the edit leaves " + std::to_string(vertices) + " vertices, at most " +
+              std::to_string(upload.max_vertices) + " allowed";
+  } else if (const std::size_t bytes = 12 * vertices + 13 * triangles; bytes > upload.max_file_bytes) {
+    problem = "the edit leaves a mesh of " + std::to_string(bytes) + " bytes as binary PLY, above the upload limit of " +
+              std::to_string(upload.max_file_bytes);
+  } else {
+    return std::nullopt;
+  }
+  return error_response(service, request, http::status::payload_too_large, error_code::kLimit, problem);
+}
+
+// The solid check (chihat/mesh/solid_check.hpp) of an upload's or an edit's result: 422 naming
+// the problem (a duplicate shell, shells inside or through each other, a surface through
+// itself), unless the client opted in with allow_overlaps=true — then accepted, with the problem
+// among the response's warnings. O(T) expected.
+std::optional<Response> refuse_non_solid(Service& service, const Request& request, const Target& target,
+                                         const TriangleMesh& mesh, std::string_view id,
+                                         std::vector<std::string>& warnings) {
+  bool allow = false;
+  if (const std::string* opt_in = query_value(target, "allow_overlaps")) {
+    if (*opt_in != "true" && *opt_in != "false") {
+      return error_response(service, request, http::status::bad_request, error_code::kInvalidArgument,
+                            "allow_overlaps must be true or false");
+    }
+    allow = *opt_in == "true";
+  }
+  auto solid = require_solid(mesh, id);
+  if (solid) return std::nullopt;
+  if (!allow) {
+    return error_response(service, request, http::status::unprocessable_entity, error_code::kInvalidMesh,
+                          solid.error().message + "; its transform would count those points more than once "
+                                                  "(allow_overlaps=true accepts it anyway)");
+  }
+  warnings.push_back(solid.error().message + " (accepted: allow_overlaps=true)");
+  return std::nullopt;
+}
+
 }  // namespace
 
 Response put_model(Service& service, const Request& request, const Target& target, std::string_view id) {
-  if (auto refused = refuse_unknown_parameters(service, request, target, {"mesh_format", "name"})) {
+  if (auto refused = refuse_unknown_parameters(service, request, target, {"mesh_format", "name", "allow_overlaps"})) {
     return std::move(*refused);
   }
   if (request.body().empty()) {
@@ -121,6 +175,7 @@ Response put_model(Service& service, const Request& request, const Target& targe
   }
   const std::string* name = query_value(target, "name");
   std::vector<std::string> warnings = solid->report.warnings;
+  if (auto refused = refuse_non_solid(service, request, target, solid->mesh, id, warnings)) return std::move(*refused);
   auto model = make_model(std::string(id), name ? name->substr(0, 256) : std::string(id), std::move(*solid),
                           service.cache(), service.limits().max_band);
   if (!model) return from_error(service, request, model.error());
@@ -135,16 +190,15 @@ Response put_model(Service& service, const Request& request, const Target& targe
 }
 
 Response patch_model(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
-  if (auto refused = refuse_unknown_parameters(service, request, target, {})) return std::move(*refused);
+  if (auto refused = refuse_unknown_parameters(service, request, target, {"allow_overlaps"})) return std::move(*refused);
   auto edit = parse_edit(request.body());
   if (!edit) return from_error(service, request, edit.error());
   const std::size_t new_triangles =
       model->stats.triangles + edit->added_triangles.size() -
       std::min(edit->removed_triangles.size(), model->stats.triangles);
-  if (new_triangles > service.limits().max_triangles_per_model) {
-    return error_response(service, request, http::status::payload_too_large, error_code::kLimit,
-                          "the edit leaves " + std::to_string(new_triangles) + " triangles, at most " +
-                              std::to_string(service.limits().max_triangles_per_model) + " allowed");
+  if (auto refused = refuse_over_upload_limits(service, request, model->stats.vertices + edit->added_vertices.size(),
+                                               new_triangles)) {
+    return std::move(*refused);
   }
   // Bands already computed are updated incrementally (O(changed triangles) each) and stored
   // under the new content; the rest are computed on demand as for any model.
@@ -159,6 +213,11 @@ Response patch_model(Service& service, const Request& request, const Target& tar
     if (!result) return from_error(service, request, result.error());
     edited = std::make_shared<const TriangleMesh>(std::move(*result));
   }
+  if (auto refused = refuse_over_upload_limits(service, request, edited->vertices.size(), edited->triangles.size())) {
+    return std::move(*refused);
+  }
+  std::vector<std::string> warnings;
+  if (auto refused = refuse_non_solid(service, request, target, *edited, model->id, warnings)) return std::move(*refused);
   ModelStats stats;
   stats.triangles = edited->triangles.size();
   stats.vertices = edited->vertices.size();
@@ -182,7 +241,9 @@ Response patch_model(Service& service, const Request& request, const Target& tar
   }
   service.metrics().edits.fetch_add(1);
   service.precompute(replacement);
-  return json_response(service, request, http::status::ok, model_json(*replacement, service.limits().max_band));
+  json body = model_json(*replacement, service.limits().max_band);
+  if (!warnings.empty()) body["warnings"] = warnings;
+  return json_response(service, request, http::status::ok, body);
 }
 
 Response delete_model(Service& service, const Request& request, std::string_view id) {
@@ -191,6 +252,7 @@ Response delete_model(Service& service, const Request& request, std::string_view
                           "no model '" + std::string(id) + "'");
   }
   service.metrics().deletes.fetch_add(1);
+  service.release_freed_memory();
   return empty_response(service, request, http::status::no_content);
 }
 

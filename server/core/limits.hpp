@@ -23,6 +23,10 @@ inline constexpr std::size_t kDefaultMaxRequestBodyBytes = 16 << 10;        // a
 inline constexpr std::size_t kDefaultMaxStreams = 1024;                     // open, whole server
 inline constexpr std::size_t kDefaultMaxStreamsPerConnection = 32;
 inline constexpr std::size_t kDefaultMaxConnections = 1024;                 // HTTP + WebSocket
+// Per-client shares (one peer address): no address can take the whole server.
+inline constexpr std::size_t kDefaultMaxConnectionsPerAddress = 64;
+inline constexpr std::size_t kDefaultMaxStreamsPerAddress = 128;
+inline constexpr std::size_t kDefaultMaxQueuedComputationsPerAddress = 16;  // HTTP jobs waiting
 inline constexpr double kDefaultRequestsPerSecond = 50;                     // per client IP; 0: off
 inline constexpr double kDefaultRequestBurst = 200;                         // bucket size
 inline constexpr std::size_t kDefaultMaxClientMessageBytes = 64 << 10;      // one WebSocket frame in
@@ -47,6 +51,11 @@ struct ServerLimits {
   std::size_t max_streams = kDefaultMaxStreams;
   std::size_t max_streams_per_connection = kDefaultMaxStreamsPerConnection;
   std::size_t max_connections = kDefaultMaxConnections;
+  // Shares of one peer address: open connections, open streams, HTTP computations queued (the
+  // compute queue also serves waiting addresses round-robin, compute_pool.hpp).
+  std::size_t max_connections_per_address = kDefaultMaxConnectionsPerAddress;
+  std::size_t max_streams_per_address = kDefaultMaxStreamsPerAddress;
+  std::size_t max_queued_computations_per_address = kDefaultMaxQueuedComputationsPerAddress;
   double requests_per_second = kDefaultRequestsPerSecond;
   double request_burst = kDefaultRequestBurst;
   std::size_t max_client_message_bytes = kDefaultMaxClientMessageBytes;

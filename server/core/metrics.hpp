@@ -23,7 +23,11 @@ struct Metrics {
   std::atomic<std::uint64_t> rate_limited{0};             // requests and stream opens refused
   std::atomic<std::uint64_t> connections_total{0};
   std::atomic<std::int64_t> connections_open{0};
-  std::atomic<std::uint64_t> connections_refused{0};      // over max_connections
+  std::atomic<std::uint64_t> connections_refused{0};      // over max_connections or the address's share
+  std::atomic<std::uint64_t> connections_refused_address{0};  // over max_connections_per_address
+  std::atomic<std::uint64_t> http_abandoned{0};           // client gone before its answer was ready
+  std::atomic<std::uint64_t> http_store_answers{0};       // answered on the store lane, no computation
+  std::atomic<std::uint64_t> http_compute_refused{0};     // over max_queued_computations_per_address
   std::atomic<std::uint64_t> websocket_sessions_total{0};
   std::atomic<std::int64_t> websocket_sessions_open{0};
   std::atomic<std::uint64_t> websocket_sent_bytes{0};     // whole frames' messages
@@ -60,6 +64,7 @@ struct MetricsSnapshot {
   std::size_t compute_queued = 0;
   std::size_t compute_running = 0;
   std::size_t compute_background_queued = 0;
+  std::uint64_t compute_cancelled = 0;  // queued jobs dropped because their requester left
   int compute_workers = 0;
   PlannerStats planner;
   bool ready = false;

@@ -54,4 +54,37 @@ void RateLimiter::sweep_locked(Clock::time_point now) {
   for (std::size_t i = 0; i < drop; ++i) buckets_.erase(by_age[i].second);
 }
 
+AddressShares::AddressShares(std::size_t total_limit, std::size_t per_address_limit)
+    : total_limit_(total_limit), per_address_limit_(per_address_limit) {}
+
+AddressShares::Admit AddressShares::try_acquire(std::string_view address) {
+  std::lock_guard lock(mutex_);
+  if (total_ >= total_limit_) return Admit::kTotalFull;
+  auto it = held_.find(address);
+  if (it != held_.end() && it->second >= per_address_limit_) return Admit::kAddressFull;
+  if (it == held_.end()) it = held_.emplace(std::string(address), 0).first;
+  ++it->second;
+  ++total_;
+  return Admit::kYes;
+}
+
+void AddressShares::release(std::string_view address) {
+  std::lock_guard lock(mutex_);
+  auto it = held_.find(address);
+  if (it == held_.end()) return;
+  --total_;
+  if (--it->second == 0) held_.erase(it);
+}
+
+std::size_t AddressShares::held(std::string_view address) const {
+  std::lock_guard lock(mutex_);
+  auto it = held_.find(address);
+  return it == held_.end() ? 0 : it->second;
+}
+
+std::size_t AddressShares::total() const {
+  std::lock_guard lock(mutex_);
+  return total_;
+}
+
 }  // namespace chihat::server

@@ -1,4 +1,7 @@
 #pragma once
+// Per-client bounds, keyed by the peer IP address: RateLimiter (how often) and AddressShares
+// (how much at once).
+//
 // RateLimiter: one token bucket per client key (the peer IP address). Each request takes one
 // token; a bucket holds at most `burst` tokens and refills at `rate` tokens per second. A rate
 // of 0 disables limiting.
@@ -43,6 +46,30 @@ class RateLimiter {
   const std::size_t max_clients_;
   mutable std::mutex mutex_;
   std::map<std::string, Bucket, std::less<>> buckets_;
+};
+
+// AddressShares: slots of one kind (connections, streams) held per address, under a total and a
+// per-address cap, so that one address cannot take every slot of the server. An address's entry
+// exists only while it holds slots (memory O(addresses holding slots)).
+// Thread safety: every method may be called from any thread. Complexity: O(1) expected.
+class AddressShares {
+ public:
+  enum class Admit { kYes, kTotalFull, kAddressFull };
+  AddressShares(std::size_t total_limit, std::size_t per_address_limit);
+
+  Admit try_acquire(std::string_view address);
+  void release(std::string_view address);  // one slot acquired by try_acquire
+  std::size_t held(std::string_view address) const;
+  std::size_t total() const;
+  std::size_t total_limit() const { return total_limit_; }
+  std::size_t per_address_limit() const { return per_address_limit_; }
+
+ private:
+  const std::size_t total_limit_;
+  const std::size_t per_address_limit_;
+  mutable std::mutex mutex_;
+  std::size_t total_ = 0;
+  std::map<std::string, std::size_t, std::less<>> held_;
 };
 
 }  // namespace chihat::server

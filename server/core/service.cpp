@@ -6,6 +6,9 @@
 #include <optional>
 #include <thread>
 #include <utility>
+#if defined(__GLIBC__)  // defined by the C library headers above
+#include <malloc.h>
+#endif
 
 #include "chihat/bands/bands.hpp"
 
@@ -20,6 +23,10 @@ std::string check_limits(const ServerLimits& limits) {
   if (limits.max_triangles_per_model < 1) return "max_triangles_per_model must be at least 1";
   if (limits.max_streams_per_connection < 1 || limits.max_streams < 1) return "stream limits must be at least 1";
   if (limits.max_connections < 1) return "max_connections must be at least 1";
+  if (limits.max_connections_per_address < 1 || limits.max_streams_per_address < 1 ||
+      limits.max_queued_computations_per_address < 1) {
+    return "per-address limits must be at least 1";
+  }
   if (limits.max_client_message_bytes < 64) return "max_client_message_bytes must be at least 64";
   if (limits.send_queue_bytes < 1024) return "send_queue_bytes must be at least 1024";
   if (!(limits.requests_per_second >= 0) || !(limits.request_burst >= 1)) {
@@ -57,6 +64,8 @@ Service::Service(ServiceOptions options, LogSink log)
       log_(std::move(log)),
       started_(std::chrono::steady_clock::now()),
       rate_limiter_(options_.limits.requests_per_second, options_.limits.request_burst),
+      streams_(options_.limits.max_streams, options_.limits.max_streams_per_address),
+      connections_(options_.limits.max_connections, options_.limits.max_connections_per_address),
       cache_(std::make_unique<CoefficientCache>(cache_options(options_.cache))),
       pool_(resolve_workers(options_.workers)) {}
 
@@ -154,10 +163,20 @@ Result<BandPtr> Service::band(const Model& model, const ModelSource& source, int
                   std::chrono::duration<double>(elapsed).count(), how, context.estimate_seconds);
     log(context.long_work ? LogLevel::kInfo : LogLevel::kDebug, line);
   }
+  mark_available(model, source, b);
+  return result;
+}
+
+BandPtr Service::stored_band(const Model& model, const ModelSource& source, int b) {
+  BandPtr stored = cache_->find(model_key(source), b);
+  if (stored) mark_available(model, source, b);
+  return stored;
+}
+
+void Service::mark_available(const Model& model, const ModelSource& source, int b) const {
   // Availability is about the model's current content: a source of a replaced model's old
   // content shares no key with it, and selections are not counted.
   if (!source.triangles && source.content_hash == model.source.content_hash) model.availability->mark(b);
-  return result;
 }
 
 struct Service::Precomputation {
@@ -245,19 +264,23 @@ bool Service::websocket_origin_allowed(std::string_view origin) const {
   return !allowed_origin(origin).empty();
 }
 
-bool Service::try_open_stream() {
-  std::size_t current = open_streams_.load();
-  do {
-    if (current >= options_.limits.max_streams) return false;
-  } while (!open_streams_.compare_exchange_weak(current, current + 1));
+AddressShares::Admit Service::try_open_stream(std::string_view address) {
+  const AddressShares::Admit admit = streams_.try_acquire(address);
+  if (admit != AddressShares::Admit::kYes) return admit;
   metrics_.streams_total.fetch_add(1);
   metrics_.streams_open.fetch_add(1);
-  return true;
+  return admit;
 }
 
-void Service::close_stream() {
-  open_streams_.fetch_sub(1);
+void Service::close_stream(std::string_view address) {
+  streams_.release(address);
   metrics_.streams_open.fetch_sub(1);
+}
+
+void Service::release_freed_memory() const {
+#if defined(__GLIBC__)
+  malloc_trim(0);
+#endif
 }
 
 MetricsSnapshot Service::snapshot() const {
@@ -267,6 +290,7 @@ MetricsSnapshot Service::snapshot() const {
   s.compute_queued = pool_.queued();
   s.compute_running = pool_.running();
   s.compute_background_queued = pool_.background_queued();
+  s.compute_cancelled = pool_.cancelled_jobs();
   s.planner = cache_->planner().stats();
   s.compute_workers = pool_.workers();
   s.ready = ready();

@@ -75,6 +75,9 @@ class Service {
   // only. Counts computations and their time in the metrics, advances the model's availability
   // for whole-model bands and logs long work with the cost model's estimate.
   Result<BandPtr> band(const Model& model, const ModelSource& source, int b, const PlanStep* step = nullptr);
+  // Band b of `source` if it is stored (memory or cache directory), never computing: nullptr
+  // otherwise. Any thread (the store lane). O(band size) on a disk hit.
+  BandPtr stored_band(const Model& model, const ModelSource& source, int b);
 
   // Queues the background precomputation of bands 0..precompute_bands of `model` (none when
   // that option is -1). It plans once, then computes one step per background job (a band, or a
@@ -89,9 +92,17 @@ class Service {
   // The WebSocket Origin check: true when no allowlist is configured or the origin is on it.
   bool websocket_origin_allowed(std::string_view origin) const;
 
-  // Global stream slots (max_streams); try_open_stream counts the stream in the metrics.
-  bool try_open_stream();
-  void close_stream();
+  // Stream slots: max_streams in all, max_streams_per_address per client address;
+  // try_open_stream counts an admitted stream in the metrics, close_stream releases it.
+  AddressShares::Admit try_open_stream(std::string_view address);
+  void close_stream(std::string_view address);
+  // Connection slots: max_connections in all, max_connections_per_address per client address
+  // (the network layer takes one per accepted socket and releases it when the socket closes).
+  AddressShares& connection_shares() { return connections_; }
+
+  // Hands memory the allocator keeps free back to the system (glibc: malloc_trim; a no-op with
+  // other allocators), after a model is deleted. O(heap); tens of ms for a large heap.
+  void release_freed_memory() const;
 
   MetricsSnapshot snapshot() const;
   std::string metrics_text() const;
@@ -100,6 +111,7 @@ class Service {
  private:
   CacheOptions cache_options(CacheOptions cache);
   void on_compute(int band) const;
+  void mark_available(const Model& model, const ModelSource& source, int b) const;
   struct Precomputation;
   void precompute_step(std::shared_ptr<Precomputation> work);
   void log_plan(const Model& model, const ModelSource& source, int from, int to, const BandPlan& plan) const;
@@ -108,9 +120,10 @@ class Service {
   LogSink log_;
   std::chrono::steady_clock::time_point started_;
   std::atomic<bool> draining_{false};
-  std::atomic<std::size_t> open_streams_{0};
   Metrics metrics_;
   RateLimiter rate_limiter_;
+  AddressShares streams_;
+  AddressShares connections_;
   ModelCatalog catalog_;
   std::unique_ptr<CoefficientCache> cache_;
   ComputePool pool_;  // last: its threads stop first, while everything they use still exists

@@ -162,9 +162,15 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
     return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_connection) +
                                                  " open streams per connection");
   }
-  if (!service_.try_open_stream()) {
-    return refuse(v1::ERROR_CODE_OVERLOADED, "server at its limit of " + std::to_string(limits.max_streams) +
-                                                 " open streams; retry later");
+  switch (service_.try_open_stream(peer_)) {
+    case AddressShares::Admit::kYes:
+      break;
+    case AddressShares::Admit::kTotalFull:
+      return refuse(v1::ERROR_CODE_OVERLOADED, "server at its limit of " + std::to_string(limits.max_streams) +
+                                                   " open streams; retry later");
+    case AddressShares::Admit::kAddressFull:
+      return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_address) +
+                                                   " open streams per client address");
   }
   Stream stream;
   stream.serial = next_serial_++;
@@ -342,7 +348,7 @@ void StreamProtocol::fail_stream(std::uint32_t id, v1::ErrorCode code, const std
 void StreamProtocol::erase_stream(Streams::iterator it, StreamActions& out) {
   out.emplace_back(stream_action::CancelTimer{it->first});
   streams_.erase(it);
-  service_.close_stream();
+  service_.close_stream(peer_);
 }
 
 // `out` null: from the destructor, where nobody performs actions any more.
@@ -350,7 +356,7 @@ void StreamProtocol::abandon(StreamActions* out) {
   for (auto& [id, stream] : streams_) {
     stream.work->cancelled = true;
     if (out) out->emplace_back(stream_action::CancelTimer{id});
-    service_.close_stream();
+    service_.close_stream(peer_);
   }
   streams_.clear();
 }

@@ -9,6 +9,7 @@
 #include <mutex>
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include <boost/asio/ip/tcp.hpp>
@@ -45,6 +46,34 @@ class SessionRegistry {
   mutable std::mutex mutex_;
   std::uint64_t next_id_ = 1;
   std::unordered_map<std::uint64_t, std::weak_ptr<Session>> sessions_;
+};
+
+// One connection slot of a client address (Service::connection_shares), released when
+// destroyed; it moves from the HTTP session to the WebSocket session on an upgrade. Empty for a
+// connection that was refused a slot.
+class ConnectionSlot {
+ public:
+  ConnectionSlot() = default;
+  ConnectionSlot(AddressShares& shares, std::string address) : shares_(&shares), address_(std::move(address)) {}
+  ConnectionSlot(ConnectionSlot&& other) noexcept
+      : shares_(std::exchange(other.shares_, nullptr)), address_(std::move(other.address_)) {}
+  ConnectionSlot& operator=(ConnectionSlot&& other) noexcept {
+    if (this != &other) {
+      reset();
+      shares_ = std::exchange(other.shares_, nullptr);
+      address_ = std::move(other.address_);
+    }
+    return *this;
+  }
+  ~ConnectionSlot() { reset(); }
+  void reset() {
+    if (shares_) shares_->release(address_);
+    shares_ = nullptr;
+  }
+
+ private:
+  AddressShares* shares_ = nullptr;
+  std::string address_;
 };
 
 // What every session shares; owned by the Server, outlives every session.

@@ -84,11 +84,8 @@ struct Server::Impl {
         }
         return;
       }
-      Metrics& m = service.metrics();
-      m.connections_total.fetch_add(1);
-      const bool over = static_cast<std::size_t>(m.connections_open.load()) >= service.limits().max_connections;
-      if (over) m.connections_refused.fetch_add(1);
-      std::make_shared<HttpSession>(std::move(socket), context, over)->run();
+      service.metrics().connections_total.fetch_add(1);
+      std::make_shared<HttpSession>(std::move(socket), context)->run();
       do_accept();
     });
   }

@@ -24,10 +24,11 @@ Overloaded(F...) -> Overloaded<F...>;
 
 }  // namespace
 
-WebSocketSession::WebSocketSession(tcp::socket&& socket, NetContext& context, std::string peer)
+WebSocketSession::WebSocketSession(tcp::socket&& socket, NetContext& context, std::string peer, ConnectionSlot slot)
     : ws_(std::move(socket)),
       context_(context),
       peer_(std::move(peer)),
+      slot_(std::move(slot)),
       protocol_(context.service, peer_),
       watchdog_(ws_.get_executor()) {
   Metrics& m = context_.service.metrics();
@@ -141,13 +142,17 @@ void WebSocketSession::perform(StreamActions actions) {
 }
 
 void WebSocketSession::submit(BandJob job) {
-  const bool queued = context_.service.pool().submit([weak = weak_from_this(), executor = ws_.get_executor(), job] {
-    auto result = job.run();
-    if (!result) return;  // the stream ended before the job started
-    net::post(executor, [weak, job, result = std::move(*result)]() mutable {
-      if (auto self = weak.lock()) self->perform(self->protocol_.band_computed(job, std::move(result)));
-    });
-  });
+  // Queued under the peer's address: the pool serves waiting addresses round-robin. No share cap
+  // here: a stream has one job at a time, and streams are capped per address already.
+  const bool queued = static_cast<bool>(context_.service.pool().submit(
+      [weak = weak_from_this(), executor = ws_.get_executor(), job] {
+        auto result = job.run();
+        if (!result) return;  // the stream ended before the job started
+        net::post(executor, [weak, job, result = std::move(*result)]() mutable {
+          if (auto self = weak.lock()) self->perform(self->protocol_.band_computed(job, std::move(result)));
+        });
+      },
+      peer_));
   if (!queued) perform(protocol_.job_refused(job));
 }
 

@@ -37,7 +37,8 @@ inline constexpr std::chrono::milliseconds kWatchdogPeriod{500};
 
 class WebSocketSession : public Session, public std::enable_shared_from_this<WebSocketSession> {
  public:
-  WebSocketSession(tcp::socket&& socket, NetContext& context, std::string peer);
+  // `slot`: the connection's slot of its address, held until the session ends.
+  WebSocketSession(tcp::socket&& socket, NetContext& context, std::string peer, ConnectionSlot slot);
   ~WebSocketSession() override;
 
   // Completes the upgrade of `request` (already checked by check_upgrade).
@@ -64,6 +65,7 @@ class WebSocketSession : public Session, public std::enable_shared_from_this<Web
   beast::flat_buffer buffer_;
   NetContext& context_;
   std::string peer_;
+  ConnectionSlot slot_;
   StreamProtocol protocol_;
   std::uint64_t registry_id_ = 0;
   net::steady_timer watchdog_;

@@ -9,6 +9,7 @@ add_executable(chihat_server_tests
   server_lifecycle_test.cpp
   hostile_network_test.cpp
   hostile_http_test.cpp
+  fairness_test.cpp
   config_file_test.cpp
   http_static_test.cpp
 )

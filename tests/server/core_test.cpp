@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cstring>
+#include <functional>
 #include <future>
 #include <mutex>
 #include <thread>
@@ -509,6 +510,80 @@ TEST_F(CoreTest, UploadsAreValidated) {
   expect_error(handle_request(*read_only, put, {"127.0.0.1"}), http::status::forbidden, "forbidden");
 }
 
+// Issue 21: repeated PATCHes grew a model past every upload limit. The result of an edit is held
+// to the upload limits: triangles, the vertex bound (3 per allowed triangle) and bytes.
+TEST_F(CoreTest, EditResultsAreHeldToTheUploadLimits) {
+  ServerLimits limits = test::test_limits();
+  limits.max_triangles_per_model = 20;  // vertex bound 60
+  auto service = test::make_service(dir_, test::test_options(limits));
+  auto patch = [&](Service& s, const std::string& body) {
+    Request r = make_request(http::verb::patch, "/v1/models/unit-cube", body);
+    r.set(http::field::authorization, std::string("Bearer ") + kTestToken);
+    return handle_request(s, r, {"127.0.0.1"});
+  };
+  std::string twenty = "{\"added_vertices\": [";
+  for (int i = 0; i < 20; ++i) twenty += std::string(i ? "," : "") + "[0.5, 0.5, 0.5]";
+  twenty += "]}";
+  ASSERT_EQ(patch(*service, twenty).result(), http::status::ok) << "28 vertices";
+  ASSERT_EQ(patch(*service, twenty).result(), http::status::ok) << "48 vertices";
+  const Response over = patch(*service, twenty);
+  expect_error(over, http::status::payload_too_large, "limit_exceeded");
+  EXPECT_EQ(body_json(over)["message"], "the edit leaves 68 vertices, at most 60 allowed");
+  EXPECT_EQ(body_json(handle_request(*service, make_request(http::verb::get, "/v1/models/unit-cube"), {"127.0.0.1"}))["vertices"],
+            48);
+  // Bytes: the cube is 8 vertices and 12 triangles, 252 bytes as binary PLY.
+  ServerLimits tight = test::test_limits();
+  tight.max_upload_bytes = 300;
+  auto small = test::make_service(dir_, test::test_options(tight));
+  const Response too_big = patch(*small, "{\"added_vertices\": [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5], [0.5, 0.5, 0.5], "
+                                          "[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]}");
+  expect_error(too_big, http::status::payload_too_large, "limit_exceeded");
+  EXPECT_EQ(body_json(too_big)["message"],
+            "the edit leaves a mesh of 312 bytes as binary PLY, above the upload limit of 300");
+}
+
+// Closed and oriented is not enough (issue 21, item 4): an upload listing the cube twice, and an
+// edit folding it through itself, are refused 422 with the reason; allow_overlaps=true accepts
+// the upload with the reason among its warnings.
+TEST_F(CoreTest, NonSolidUploadsAndEditsAreRefusedUnlessAllowed) {
+  const std::string cube = read_file(test::data_dir() / "reference" / "unit-cube.off");
+  std::string twice = "OFF\n16 24 0\n";
+  std::istringstream lines(cube);
+  std::vector<std::string> rows;
+  for (std::string line; std::getline(lines, line);) rows.push_back(line);
+  for (int copy = 0; copy < 2; ++copy) {
+    for (std::size_t i = 2; i < 10; ++i) twice += rows[i] + "\n";
+  }
+  for (int copy = 0; copy < 2; ++copy) {
+    for (std::size_t i = 10; i < 22; ++i) {
+      std::istringstream face(rows[i]);
+      int n = 0, a = 0, b = 0, c = 0;
+      face >> n >> a >> b >> c;
+      twice += "3 " + std::to_string(a + 8 * copy) + " " + std::to_string(b + 8 * copy) + " " +
+               std::to_string(c + 8 * copy) + "\n";
+    }
+  }
+  const Response refused = write(http::verb::put, "/v1/models/twice", twice);
+  expect_error(refused, http::status::unprocessable_entity, "invalid_mesh");
+  EXPECT_NE(body_json(refused)["message"].get<std::string>().find("twice: not a solid: shell"), std::string::npos)
+      << refused.body();
+  const Response allowed = write(http::verb::put, "/v1/models/twice?allow_overlaps=true", twice);
+  ASSERT_EQ(allowed.result(), http::status::created) << allowed.body();
+  const json warnings = body_json(allowed)["warnings"];
+  ASSERT_EQ(warnings.size(), 1u) << allowed.body();
+  EXPECT_NE(warnings[0].get<std::string>().find("accepted: allow_overlaps=true"), std::string::npos);
+  expect_error(write(http::verb::put, "/v1/models/twice?allow_overlaps=yes", twice), http::status::bad_request,
+               "invalid_argument");
+  // PATCH: the corner (1, 1, 1) pushed through the bottom face.
+  ASSERT_EQ(write(http::verb::put, "/v1/models/box", cube).result(), http::status::created);
+  const std::string fold = "{\"moved_vertices\": [{\"vertex\": 6, \"position\": [0.6, 0.7, -0.8]}]}";
+  const Response folded = write(http::verb::patch, "/v1/models/box", fold);
+  expect_error(folded, http::status::unprocessable_entity, "invalid_mesh");
+  EXPECT_NE(body_json(folded)["message"].get<std::string>().find("cross: the surface passes through itself"),
+            std::string::npos)
+      << folded.body();
+}
+
 TEST_F(CoreTest, AdmissionRefusesBeforeTheBody) {
   ServerLimits limits = test::test_limits();
   limits.requests_per_second = 1;
@@ -621,35 +696,102 @@ TEST_F(CoreTest, TransferAddsTheSourceBandsToTheTarget) {
 namespace chihat::server {
 namespace {
 
+// The one worker of a ComputePool(1), held by a job until release(), and the order in which the
+// jobs queued behind it ran (recorder(name) makes a job that records its name).
+class HeldWorker {
+ public:
+  explicit HeldWorker(ComputePool& pool) : gate_(release_.get_future().share()) {
+    EXPECT_TRUE(pool.submit([this] {
+      started_.set_value();
+      gate_.wait();
+    }));
+    started_.get_future().wait();  // the worker is busy: everything submitted now queues
+  }
+  ~HeldWorker() { release(); }
+  void release() {
+    if (!released_) release_.set_value();
+    released_ = true;
+  }
+  std::function<void()> recorder(std::string name) {
+    return [this, name] {
+      std::lock_guard lock(mutex_);
+      order_.push_back(name);
+    };
+  }
+  std::vector<std::string> order() {
+    std::lock_guard lock(mutex_);
+    return order_;
+  }
+
+ private:
+  std::promise<void> release_;
+  std::shared_future<void> gate_;
+  std::promise<void> started_;
+  bool released_ = false;
+  std::mutex mutex_;
+  std::vector<std::string> order_;
+};
+
 // Background jobs run only when no client job waits, one at a time.
 TEST(ComputePool, ClientJobsGoBeforeBackgroundJobs) {
   ComputePool pool(1);
-  std::promise<void> release;
-  std::shared_future<void> gate = release.get_future().share();
-  std::mutex m;
-  std::vector<std::string> order;
-  auto record = [&](std::string name) {
-    std::lock_guard lock(m);
-    order.push_back(std::move(name));
-  };
-  std::promise<void> started;
-  ASSERT_TRUE(pool.submit([&] {
-    started.set_value();
-    gate.wait();
-    record("first");
-  }));
-  started.get_future().wait();  // the one worker is busy: everything below queues
-  ASSERT_TRUE(pool.submit_background([&] { record("background 1"); }));
-  ASSERT_TRUE(pool.submit_background([&] { record("background 2"); }));
-  ASSERT_TRUE(pool.submit([&] { record("client"); }));
+  HeldWorker held(pool);
+  ASSERT_TRUE(pool.submit_background(held.recorder("background 1")));
+  ASSERT_TRUE(pool.submit_background(held.recorder("background 2")));
+  ASSERT_TRUE(pool.submit(held.recorder("client")));
   EXPECT_EQ(pool.queued(), 1u);
   EXPECT_EQ(pool.background_queued(), 2u);
   std::promise<void> done;
   ASSERT_TRUE(pool.submit_background([&] { done.set_value(); }));
-  release.set_value();
+  held.release();
   ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(20)), std::future_status::ready);
-  std::lock_guard lock(m);
-  EXPECT_EQ(order, (std::vector<std::string>{"first", "client", "background 1", "background 2"}));
+  EXPECT_EQ(held.order(), (std::vector<std::string>{"client", "background 1", "background 2"}));
+}
+
+// Clients are served round-robin (one queued job of each in turn), a client's queue can be capped,
+// and a cancelled job is dropped unrun.
+TEST(ComputePool, ClientsTakeTurnsAndCancelledJobsNeverRun) {
+  ComputePool pool(1);
+  HeldWorker held(pool);
+  ASSERT_TRUE(pool.submit(held.recorder("a1"), "10.0.0.1", 3));
+  const Submission a2 = pool.submit(held.recorder("a2"), "10.0.0.1", 3);
+  ASSERT_TRUE(a2);
+  ASSERT_TRUE(pool.submit(held.recorder("a3"), "10.0.0.1", 3));
+  const Submission a4 = pool.submit(held.recorder("a4"), "10.0.0.1", 3);
+  EXPECT_FALSE(a4);
+  EXPECT_TRUE(a4.over_share);
+  ASSERT_TRUE(pool.submit(held.recorder("b1"), "10.0.0.2", 3));
+  ASSERT_TRUE(pool.submit(held.recorder("c1"), "10.0.0.3", 3));
+  EXPECT_EQ(pool.queued(), 5u);
+  EXPECT_EQ(pool.queued_for("10.0.0.1"), 3u);
+  EXPECT_TRUE(pool.cancel("10.0.0.1", a2.ticket));
+  EXPECT_FALSE(pool.cancel("10.0.0.1", a2.ticket));
+  EXPECT_FALSE(pool.cancel("10.0.0.2", a2.ticket)) << "a ticket belongs to its client";
+  EXPECT_EQ(pool.queued(), 4u);
+  EXPECT_EQ(pool.cancelled_jobs(), 1u);
+  std::promise<void> done;
+  ASSERT_TRUE(pool.submit([&] { done.set_value(); }, "10.0.0.2"));
+  held.release();
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(20)), std::future_status::ready);
+  // 10.0.0.1 queued three before the others queued one: it still gets one turn in each round.
+  EXPECT_EQ(held.order(), (std::vector<std::string>{"a1", "b1", "c1", "a3"}));
+  EXPECT_EQ(pool.queued(), 0u);
+}
+
+// The store lane answers while every computation thread is busy.
+TEST(ComputePool, StoreLaneRunsWhileEveryWorkerIsBusy) {
+  ComputePool pool(1);
+  HeldWorker held(pool);
+  ASSERT_TRUE(pool.submit([] {}, "10.0.0.1"));  // queued behind the busy worker
+  std::promise<void> answered;
+  ASSERT_TRUE(pool.submit_store([&] { answered.set_value(); }));
+  EXPECT_EQ(answered.get_future().wait_for(std::chrono::seconds(20)), std::future_status::ready);
+  EXPECT_EQ(pool.running(), 1u);
+  EXPECT_EQ(pool.queued(), 1u);
+  held.release();
+  pool.stop();
+  EXPECT_TRUE(pool.join_for(std::chrono::seconds(20)));
+  EXPECT_EQ(pool.store_jobs(), 1u);
 }
 
 // --precompute-bands: every model's bands 0..B are computed in the background, shown by the

@@ -34,7 +34,16 @@ namespace chihat::server::test {
 // A blocking TCP connection for hand-made HTTP (slow-loris, floods, oversize headers).
 class RawTcp {
  public:
-  explicit RawTcp(std::uint16_t port) : socket_(ioc_) { socket_.connect({boost::asio::ip::make_address("127.0.0.1"), port}, error); }
+  // `source`: the local address to connect from (any 127.x.y.z works on Linux loopback), so that a
+  // test can play a second client address; null: the kernel's choice (127.0.0.1).
+  explicit RawTcp(std::uint16_t port, const char* source = nullptr) : socket_(ioc_) {
+    if (source) {
+      socket_.open(boost::asio::ip::tcp::v4(), error);
+      if (!error) socket_.bind({boost::asio::ip::make_address(source), 0}, error);
+      if (error) return;
+    }
+    socket_.connect({boost::asio::ip::make_address("127.0.0.1"), port}, error);
+  }
   bool send(const std::string& bytes) {
     return ::send(socket_.native_handle(), bytes.data(), bytes.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(bytes.size());
   }

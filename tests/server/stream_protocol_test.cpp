@@ -55,7 +55,7 @@ v1::ClientMessage model_info(const char* model) {
 // the invariants the session relies on (no action after a Close or a Drop but CancelTimer).
 class Driver {
  public:
-  explicit Driver(Service& service) : protocol(service, kPeer, [this] { return now; }) {}
+  explicit Driver(Service& service, const char* peer = kPeer) : protocol(service, peer, [this] { return now; }) {}
 
   void client(const v1::ClientMessage& message) { perform(protocol.frame_received(message.SerializeAsString(), true)); }
   void frame(std::string_view bytes, bool binary) { perform(protocol.frame_received(bytes, binary)); }
@@ -252,6 +252,35 @@ TEST_F(StreamProtocolTest, StreamLimitsPerConnectionAndPerServer) {
   expect_error(got[0], v1::ERROR_CODE_OVERLOADED, 2);
   EXPECT_NE(got[0].error().message().find("server at its limit of 3"), std::string::npos) << got[0].error().message();
   EXPECT_EQ(open_slots(), 3);
+}
+
+// One address cannot take every stream slot (issue 21: 1024 slow streams from one address locked
+// everyone out): its share is max_streams_per_address; another address still opens streams.
+TEST_F(StreamProtocolTest, StreamsArePerAddressShares) {
+  restart([](ServerLimits& limits) {
+    limits.max_streams_per_address = 3;
+    limits.max_streams = 8;
+  });
+  Driver second_connection(*service_);  // the same address as driver_
+  driver_->client(stream_request(1, 0, 1));
+  driver_->client(stream_request(2, 0, 1));
+  second_connection.client(stream_request(1, 0, 1));
+  driver_->take();
+  second_connection.take();
+  second_connection.client(stream_request(2, 0, 1));
+  auto got = second_connection.take();
+  ASSERT_EQ(got.size(), 1u);
+  expect_error(got[0], v1::ERROR_CODE_OVERLOADED, 2);
+  EXPECT_EQ(got[0].error().message(), "at most 3 open streams per client address");
+  Driver other_address(*service_, "198.51.100.4");
+  other_address.client(stream_request(1, 0, 1));
+  ASSERT_EQ(other_address.take().at(0).kind_case(), v1::ServerMessage::kModelInfo);
+  EXPECT_EQ(open_slots(), 4);
+  // A stream that ends gives its slot back to its address.
+  driver_->client(cancel(1));
+  driver_->take();
+  second_connection.client(stream_request(3, 0, 1));
+  ASSERT_EQ(second_connection.take().at(0).kind_case(), v1::ServerMessage::kModelInfo);
 }
 
 TEST_F(StreamProtocolTest, StreamOpensTakeRateLimiterTokens) {

@@ -4,35 +4,20 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <utility>
 
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/solid_check.hpp"
+#include "box_meshes.hpp"
 
 namespace chihat {
 namespace {
 
 // An axis-aligned box, outward (or inward: a cavity's orientation).
-TriangleMesh box(Vec3 lo, Vec3 hi, bool outward = true) {
-  TriangleMesh m;
-  for (const auto& c : {Vec3{0, 0, 0}, Vec3{1, 0, 0}, Vec3{1, 1, 0}, Vec3{0, 1, 0}, Vec3{0, 0, 1}, Vec3{1, 0, 1},
-                        Vec3{1, 1, 1}, Vec3{0, 1, 1}}) {
-    m.vertices.push_back({lo.x + c.x * (hi.x - lo.x), lo.y + c.y * (hi.y - lo.y), lo.z + c.z * (hi.z - lo.z)});
-  }
-  m.triangles = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
-                 {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
-  if (!outward) {
-    for (Triangle& t : m.triangles) std::swap(t[1], t[2]);
-  }
-  return m;
-}
+TriangleMesh box(Vec3 lo, Vec3 hi, bool outward = true) { return outward ? test::box(lo, hi) : reversed(test::box(lo, hi)); }
 
-TriangleMesh join(TriangleMesh a, const TriangleMesh& b) {
-  const auto offset = static_cast<std::uint32_t>(a.vertices.size());
-  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
-  for (Triangle t : b.triangles) a.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
-  return a;
-}
+TriangleMesh join(TriangleMesh a, const TriangleMesh& b) { return test::combined(std::move(a), b); }
 
 // make_solid accepts each of the bad cases: the point of the check is what it sees beyond that.
 SolidCheck checked(const TriangleMesh& mesh) {

@@ -359,6 +359,20 @@ TEST(CoefficientCache, RetiredLayoutEntriesAreReplaced) {
   EXPECT_EQ(magic, "CHIHATBF") << "rewritten as a band file";
 }
 
+// A forger's rewrite of a cache entry of band `band`: the real part of its first value set to
+// `value`, the SHA-1 recomputed so that every check of the format passes.
+void forge_first_value(const std::filesystem::path& path, int band, double value) {
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::size_t first_value = bytes.size() - 20 - 16 * band_size(band);
+  std::memcpy(bytes.data() + first_value, &value, sizeof value);
+  const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+  std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
 // Hostile cache directories (issue 21): a FIFO under a band file's name must not block (open
 // without O_NONBLOCK waited for a writer forever), and a forged file of NaNs with a valid
 // checksum must not be served: both are reported as damaged, removed and recomputed.
@@ -375,17 +389,7 @@ TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
   ASSERT_EQ(::mkfifo(band_file(dir.path(), s, 1).c_str(), 0600), 0);
   {
     // Band 2 rewritten with NaN values and a recomputed SHA-1: a forger's file, or a bug's.
-    const auto path = band_file(dir.path(), s, 2);
-    std::ifstream in(path, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    in.close();
-    const double nan = std::numeric_limits<double>::quiet_NaN();
-    const std::size_t first_value = bytes.size() - 20 - 16 * band_size(2);
-    std::memcpy(bytes.data() + first_value, &nan, sizeof nan);
-    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
-    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    forge_first_value(band_file(dir.path(), s, 2), 2, std::numeric_limits<double>::quiet_NaN());
   }
   Diagnostics log;
   options.diagnostics = log.sink();
@@ -419,17 +423,8 @@ TEST(CoefficientCache, ForgedValuesAboveTheSolidsBoundAreRefused) {
   }
   ASSERT_LT(c0, 0.5);
   {
-    const auto path = band_file(dir.path(), s, 2);
-    std::ifstream in(path, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    in.close();
-    const double forged = 0.75;  // finite, below 1, above this solid's c_0
-    const std::size_t first_value = bytes.size() - 20 - 16 * band_size(2);
-    std::memcpy(bytes.data() + first_value, &forged, sizeof forged);
-    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
-    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    // Finite, below 1, above this solid's c_0.
+    forge_first_value(band_file(dir.path(), s, 2), 2, 0.75);
   }
   Diagnostics log;
   options.diagnostics = log.sink();
