@@ -69,6 +69,20 @@ std::unique_ptr<RawTcp> sent_get(std::uint16_t port, const std::string& target, 
 // The start of the reply on `connection` (its status line first).
 std::string reply(RawTcp& connection) { return connection.read_some(kTimeout).value_or("").substr(0, 400); }
 
+// `answer` starts with `status` ("HTTP/1.1 200") and holds `message`.
+void expect_answer(const std::string& answer, const char* status, const std::string& message = {}) {
+  EXPECT_EQ(answer.rfind(status, 0), 0u) << answer.substr(0, 400);
+  EXPECT_NE(answer.find(message), std::string::npos) << answer.substr(0, 400);
+}
+
+// A server whose limits are the tests' with one changed by `change`.
+template <class F>
+std::unique_ptr<HostileServer> server_with(F change) {
+  ServerLimits limits = test::test_limits();
+  change(limits);
+  return std::make_unique<HostileServer>(limits);
+}
+
 // A banded GET with a selection of its own: each one is a new computation.
 std::string selection_target(int i) {
   return "/v1/models/knight-1k/bands?from=5&to=6&selection=indices:0.." + std::to_string(400 - i);
@@ -78,9 +92,9 @@ std::string selection_target(int i) {
 // the queue behind two busy workers; a request for stored bands is answered meanwhile, and the 20
 // are dropped unrun as their sockets close.
 TEST(Fairness, AbandonedHttpComputationsAreDroppedAndStoredAnswersDoNotWait) {
-  ServerLimits limits = test::test_limits();
-  limits.max_queued_computations_per_address = 32;  // all 20 from one address are queued
-  HostileServer server(limits);
+  // All 20 from one address are queued: a share above them.
+  auto owned = server_with([](ServerLimits& l) { l.max_queued_computations_per_address = 32; });
+  HostileServer& server = *owned;
   Service& service = server.service();
   ComputePool& pool = service.pool();
   const std::string stored = "/v1/models/unit-cube/bands?from=0&to=3";
@@ -123,52 +137,42 @@ TEST(Fairness, ASharedComputationGoesOnWhileOneRequesterRemains) {
   ASSERT_TRUE(BusyWorkers::wait_for([&] { return pool.cancelled_jobs() == 1; }));
   EXPECT_EQ(pool.queued(), 1u);
   busy.release();
-  const std::string answer = reply(*staying);
-  EXPECT_EQ(answer.rfind("HTTP/1.1 200", 0), 0u) << answer;
+  expect_answer(reply(*staying), "HTTP/1.1 200");
   server.after_row("shared computation, one requester gone");
 }
 
 // One address queues at most max_queued_computations_per_address computations; another address
 // is still queued (and then served).
 TEST(Fairness, OneAddressCannotQueueMoreThanItsShare) {
-  ServerLimits limits = test::test_limits();
-  limits.max_queued_computations_per_address = 3;
-  HostileServer server(limits);
+  auto owned = server_with([](ServerLimits& l) { l.max_queued_computations_per_address = 3; });
+  HostileServer& server = *owned;
   ComputePool& pool = server.service().pool();
   BusyWorkers busy(pool);
   std::vector<std::unique_ptr<RawTcp>> queued;
   for (int i = 0; i < 3; ++i) queued.push_back(sent_get(server.port(), selection_target(i)));
   ASSERT_TRUE(BusyWorkers::wait_for([&] { return pool.queued_for("127.0.0.1") == 3; }));
-  const std::string refused = sent_get(server.port(), selection_target(3))->read_all(kTimeout);
-  EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused.substr(0, 200);
-  EXPECT_NE(refused.find("too many computations queued from this address (at most 3); retry later"),
-            std::string::npos)
-      << refused;
+  expect_answer(sent_get(server.port(), selection_target(3))->read_all(kTimeout), "HTTP/1.1 503",
+                "too many computations queued from this address (at most 3); retry later");
   EXPECT_EQ(server.service().metrics().http_compute_refused.load(), 1u);
   auto other = sent_get(server.port(), selection_target(4), "127.0.0.2");
   ASSERT_TRUE(BusyWorkers::wait_for([&] { return pool.queued_for("127.0.0.2") == 1; }));
   busy.release();
-  const std::string served = reply(*other);
-  EXPECT_EQ(served.rfind("HTTP/1.1 200", 0), 0u) << served;
+  expect_answer(reply(*other), "HTTP/1.1 200");
   server.after_row("one address over its queue share");
 }
 
 // Idle connections of one address take at most max_connections_per_address slots (issue 21: 1030
 // idle connections locked everyone out); another address is served.
 TEST(Fairness, OneAddressCannotHoldEveryConnection) {
-  ServerLimits limits = test::test_limits();
-  limits.max_connections_per_address = 4;
-  HostileServer server(limits);
+  auto owned = server_with([](ServerLimits& l) { l.max_connections_per_address = 4; });
+  HostileServer& server = *owned;
   std::vector<std::unique_ptr<RawTcp>> idle;
   for (int i = 0; i < 4; ++i) idle.push_back(std::make_unique<RawTcp>(server.port()));
   ASSERT_TRUE(BusyWorkers::wait_for([&] { return server.service().connection_shares().held("127.0.0.1") == 4; }));
-  const std::string refused = sent_get(server.port(), "/healthz")->read_all(kTimeout);
-  EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused.substr(0, 200);
-  EXPECT_NE(refused.find("too many connections from this address (at most 4); retry later"), std::string::npos)
-      << refused;
+  expect_answer(sent_get(server.port(), "/healthz")->read_all(kTimeout), "HTTP/1.1 503",
+                "too many connections from this address (at most 4); retry later");
   EXPECT_GE(server.service().metrics().connections_refused_address.load(), 1u);
-  const std::string served = reply(*sent_get(server.port(), "/healthz", "127.0.0.2"));
-  EXPECT_EQ(served.rfind("HTTP/1.1 200", 0), 0u) << served;
+  expect_answer(reply(*sent_get(server.port(), "/healthz", "127.0.0.2")), "HTTP/1.1 200");
   // A refused connection holds no slot; closing the idle ones frees theirs.
   EXPECT_EQ(server.service().connection_shares().held("127.0.0.1"), 4u);
   idle.clear();
