@@ -510,6 +510,38 @@ TEST_F(CoreTest, UploadsAreValidated) {
   expect_error(handle_request(*read_only, put, {"127.0.0.1"}), http::status::forbidden, "forbidden");
 }
 
+// The store lane's pass answers exactly what the computation thread would — same status, headers
+// and bytes — or nothing when it would have to compute.
+TEST_F(CoreTest, StoreLaneAnswersAsTheComputationThreadOrNotAtAll) {
+  auto store = [&](http::verb method, const std::string& target) {
+    return answer_from_store(*service_, make_request(method, target), {"127.0.0.1"});
+  };
+  const std::string bands = "/v1/models/knight-1k/bands?from=0&to=3&encoding=float64";
+  EXPECT_FALSE(store(http::verb::get, bands)) << "nothing stored yet";
+  EXPECT_FALSE(store(http::verb::get, "/v1/models/knight-1k/coefficient?k=1,2,0"));
+  EXPECT_FALSE(store(http::verb::get, "/v1/models/knight-1k/filtered?cutoff=2")) << "a reconstruction computes";
+  EXPECT_FALSE(store(http::verb::put, "/v1/models/knight-1k")) << "writes always compute";
+  const Response computed = get(bands);
+  ASSERT_EQ(computed.result(), http::status::ok);
+  for (const std::string& target :
+       {bands, bands + "&format=protobuf", std::string("/v1/models/knight-1k/coefficient?k=1,2,0"),
+        std::string("/v1/models/knight-1k/bands?from=2&to=1"), std::string("/v1/models/nosuch/bands?from=0"),
+        std::string("/v1/models/knight-1k/bands?from=0&colour=red")}) {
+    SCOPED_TRACE(target);
+    for (http::verb method : {http::verb::get, http::verb::head}) {
+      const auto stored = store(method, target);
+      ASSERT_TRUE(stored.has_value());
+      const Response direct = handle_request(*service_, make_request(method, target), {"127.0.0.1"});
+      EXPECT_EQ(stored->result(), direct.result());
+      EXPECT_EQ(stored->body(), direct.body());
+      EXPECT_EQ((*stored)[http::field::etag], direct[http::field::etag]);
+      EXPECT_EQ((*stored)[http::field::content_length], direct[http::field::content_length]);
+    }
+  }
+  EXPECT_FALSE(store(http::verb::get, "/v1/models/knight-1k/bands?from=0&to=4")) << "band 4 is not stored";
+  EXPECT_GE(service_->metrics().http_store_answers.load(), 12u);
+}
+
 // Issue 21: repeated PATCHes grew a model past every upload limit. The result of an edit is held
 // to the upload limits: triangles, the vertex bound (3 per allowed triangle) and bytes.
 TEST_F(CoreTest, EditResultsAreHeldToTheUploadLimits) {
