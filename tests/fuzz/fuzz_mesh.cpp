@@ -2,7 +2,8 @@
 // (CHIHAT_FUZZ_FORMAT), then make_solid, as upload and load_solid do. Properties checked beyond
 // "no crash, no sanitizer report": a parsed mesh only holds in-range indices and fits the
 // limits; a valid solid has finite vertices and a positive finite volume; and a solid written as
-// double PLY reads back bit-identical (the reader/writer pair loses nothing).
+// double PLY reads back bit-identical (the reader/writer pair loses nothing); the solid check
+// (solid_check.hpp) gives the same verdict twice, naming the input.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -11,6 +12,7 @@
 
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/mesh_io.hpp"
+#include "chihat/mesh/solid_check.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;
@@ -38,6 +40,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     fuzz::require(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z), "non-finite vertex in a solid");
   }
   fuzz::require(std::isfinite(solid->report.volume) && solid->report.volume > 0, "solid without positive volume");
+  // The solid check (as uploads and `chihat info` run it): its verdict names the input and does
+  // not depend on how its parallel loop was scheduled.
+  const SolidCheck first = check_solid(solid->mesh), second = check_solid(solid->mesh);
+  fuzz::require(first.problems == second.problems && first.crossing_pairs == second.crossing_pairs,
+                "check_solid differs between two runs");
+  fuzz::require(first.shells >= 1, "a solid without a shell");
+  auto once = require_solid(solid->mesh, "fuzz");
+  fuzz::require(once.ok() == first.ok(), "require_solid disagrees with check_solid");
+  if (!once) {
+    fuzz::require(once.error().message.rfind("fuzz: not a solid: ", 0) == 0,
+                  "solid check error does not name the input: " + once.error().message);
+  }
   auto encoded = encode_mesh(solid->mesh, MeshFormat::kPly);
   fuzz::require(encoded.ok(), "encode_mesh failed on a valid solid");
   auto again = parse_mesh(*encoded, MeshFormat::kPly, "fuzz-roundtrip", limits);
