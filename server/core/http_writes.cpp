@@ -145,7 +145,7 @@ std::optional<Response> refuse_non_solid(Service& service, const Request& reques
   if (solid) return std::nullopt;
   if (!allow) {
     return error_response(service, request, http::status::unprocessable_entity, error_code::kInvalidMesh,
-                          solid.error().message + "; its transform would count those points more than once "
+                          solid.error().message + "; the transform would integrate its winding number, not a solid "
                                                   "(allow_overlaps=true accepts it anyway)");
   }
   warnings.push_back(solid.error().message + " (accepted: allow_overlaps=true)");
