@@ -37,15 +37,31 @@ std::optional<Result<BandReady>> BandJob::run() const {
   }
   auto values = service->band(*work->model, work->resolved->source, band, work->plan->step_for(band));
   if (!values) return Result<BandReady>(values.error());
-  // Encoding and serializing here keeps the network threads to moving bytes.
+  return encoded(*values);
+}
+
+std::optional<Result<BandReady>> BandJob::run_if_stored() const {
+  if (work->cancelled) return std::nullopt;
+  if (!work->resolved) {
+    auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
+    if (!resolved) return Result<BandReady>(resolved.error());
+    work->resolved.emplace(std::move(*resolved));
+  }
+  BandPtr stored = service->stored_band(*work->model, work->resolved->source, band);
+  if (!stored) return std::nullopt;
+  return encoded(stored);
+}
+
+// Encoding and serializing on the job's thread keeps the network threads to moving bytes.
+Result<BandReady> BandJob::encoded(const BandPtr& values) const {
   v1::ServerMessage message;
-  auto filled = wire::fill_band(**values, work->encoding, work->model->id, work->resolved->wire_selection_hash, stream.id,
-                          *message.mutable_band());
-  if (!filled) return Result<BandReady>(filled.error());
+  auto filled = wire::fill_band(*values, work->encoding, work->model->id, work->resolved->wire_selection_hash, stream.id,
+                                *message.mutable_band());
+  if (!filled) return filled.error();
   BandReady ready;
   ready.payload_bytes = message.band().payload().size();
   ready.message = std::make_shared<const std::string>(message.SerializeAsString());
-  return Result<BandReady>(std::move(ready));
+  return ready;
 }
 
 namespace {

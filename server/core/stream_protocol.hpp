@@ -72,6 +72,13 @@ struct BandJob {
   // On a computation thread; nullopt when the stream ended before the job started (nothing to
   // report back). May take seconds.
   std::optional<Result<BandReady>> run() const;
+  // The store lane's pass (compute_pool.hpp): the band, encoded as run() does, when it is stored
+  // (memory or cache directory); nullopt when run() must decide (the band is not stored, or the
+  // stream ended). Never computes a band (a selection is resolved, O(T), on a stream's first job).
+  std::optional<Result<BandReady>> run_if_stored() const;
+
+ private:
+  Result<BandReady> encoded(const BandPtr& values) const;
 };
 
 namespace stream_action {

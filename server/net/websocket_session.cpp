@@ -141,18 +141,31 @@ void WebSocketSession::perform(StreamActions actions) {
   }
 }
 
+// A band job goes to the store lane first (a stored band never waits behind computations), then,
+// when the band must be computed, to the computation queue under the peer's address: the pool
+// serves waiting addresses round-robin. No share cap there: a stream has one job at a time, and
+// streams are capped per address already.
 void WebSocketSession::submit(BandJob job) {
-  // Queued under the peer's address: the pool serves waiting addresses round-robin. No share cap
-  // here: a stream has one job at a time, and streams are capped per address already.
-  const bool queued = static_cast<bool>(context_.service.pool().submit(
-      [weak = weak_from_this(), executor = ws_.get_executor(), job] {
-        auto result = job.run();
-        if (!result) return;  // the stream ended before the job started
-        net::post(executor, [weak, job, result = std::move(*result)]() mutable {
-          if (auto self = weak.lock()) self->perform(self->protocol_.band_computed(job, std::move(result)));
-        });
-      },
-      peer_));
+  ComputePool& pool = context_.service.pool();
+  // Back to this strand: the band (or its error), or nullopt when the pool refused the job.
+  auto report = [weak = weak_from_this(), executor = ws_.get_executor()](BandJob done,
+                                                                        std::optional<Result<BandReady>> result) {
+    net::post(executor, [weak, done = std::move(done), result = std::move(result)]() mutable {
+      auto self = weak.lock();
+      if (!self) return;
+      self->perform(result ? self->protocol_.band_computed(done, std::move(*result)) : self->protocol_.job_refused(done));
+    });
+  };
+  const bool queued = pool.submit_store([&pool, peer = peer_, job, report] {
+    if (auto stored = job.run_if_stored()) return report(job, std::move(*stored));
+    const bool computing = static_cast<bool>(pool.submit(
+        [job, report] {
+          // nullopt: the stream ended before the job started, nothing to report.
+          if (auto result = job.run()) report(job, std::move(*result));
+        },
+        peer));
+    if (!computing) report(job, std::nullopt);  // the pool stopped meanwhile
+  });
   if (!queued) perform(protocol_.job_refused(job));
 }
 

@@ -112,6 +112,10 @@ TEST(Fairness, AbandonedHttpComputationsAreDroppedAndStoredAnswersDoNotWait) {
   EXPECT_EQ(pool.running(), 2u);
   EXPECT_EQ(pool.queued(), 20u);
   EXPECT_GE(service.metrics().http_store_answers.load(), 1u);
+  // A WebSocket stream of stored bands too: after_row streams bands 0..3 of unit-cube, stored by
+  // the first request, while both workers are still blocked.
+  server.after_row("stored bands streamed while the workers are busy");
+  EXPECT_EQ(pool.running(), 2u);
   // The 20 clients leave: their computations are dropped while the workers are still blocked.
   abandoned.clear();
   EXPECT_TRUE(BusyWorkers::wait_for([&] { return pool.queued() == 0; })) << pool.queued();
