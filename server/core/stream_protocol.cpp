@@ -23,13 +23,18 @@ struct StreamWork {
   std::optional<BandPlan> plan;
 };
 
+// The stream's selection on the model, resolved by its first job (either pass).
+Result<bool> BandJob::resolve() const {
+  if (work->resolved) return true;
+  auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
+  if (!resolved) return resolved.error();
+  work->resolved.emplace(std::move(*resolved));
+  return true;
+}
+
 std::optional<Result<BandReady>> BandJob::run() const {
   if (work->cancelled) return std::nullopt;
-  if (!work->resolved) {
-    auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
-    if (!resolved) return Result<BandReady>(resolved.error());
-    work->resolved.emplace(std::move(*resolved));
-  }
+  if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
   if (!work->plan || !work->plan->step_for(band) || !work->plan->step_for(last_band)) {
     auto plan = service->plan(*work->model, work->resolved->source, band, std::max(band, last_band));
     if (!plan) return Result<BandReady>(plan.error());
@@ -42,11 +47,7 @@ std::optional<Result<BandReady>> BandJob::run() const {
 
 std::optional<Result<BandReady>> BandJob::run_if_stored() const {
   if (work->cancelled) return std::nullopt;
-  if (!work->resolved) {
-    auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
-    if (!resolved) return Result<BandReady>(resolved.error());
-    work->resolved.emplace(std::move(*resolved));
-  }
+  if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
   BandPtr stored = service->stored_band(*work->model, work->resolved->source, band);
   if (!stored) return std::nullopt;
   return encoded(stored);

@@ -78,6 +78,7 @@ struct BandJob {
   std::optional<Result<BandReady>> run_if_stored() const;
 
  private:
+  Result<bool> resolve() const;
   Result<BandReady> encoded(const BandPtr& values) const;
 };
 
