@@ -10,8 +10,9 @@
 // the protocol's queued bytes are what was sent and not written; bands of a stream id leave in
 // increasing order and decode to their count; an EndOfStream counts the bands its stream sent; a
 // stream holds at most one job or timer at a time; the stream slots are all released when the
-// protocol goes. And, for each StreamRequest frame, a selection that validates prints a canonical
-// text that parses back to itself (the query form of the same selection).
+// protocol goes; a band the store lane's pass sends is byte for byte the computation's. And, for
+// each StreamRequest frame, a selection that validates prints a canonical text that parses back
+// to itself (the query form of the same selection).
 #include <fuzzer/FuzzedDataProvider.h>
 
 #include <algorithm>
@@ -76,7 +77,17 @@ class Harness {
     jobs_.erase(it);
     busy_.erase(job.stream.serial);
     if (refuse) return perform(protocol_.job_refused(job));
-    auto result = job.run();
+    // As the session does: the store lane's pass first, the computation only when it declines.
+    // A band it sends is the one the computation would have sent, byte for byte.
+    auto stored = job.run_if_stored();
+    auto result = stored ? std::move(stored) : job.run();
+    if (result && result->ok()) {
+      // nullopt: the stream ended meanwhile (cancelled), nothing to compare.
+      if (auto computed = job.run()) {
+        fuzz::require(computed->ok() && *(*computed)->message == *(*result)->message,
+                      "the store lane's band differs from the computation's");
+      }
+    }
     if (result) perform(protocol_.band_computed(job, std::move(*result)));
   }
   void fire_timer(std::size_t pick, bool stale) {
