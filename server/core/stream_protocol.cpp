@@ -24,14 +24,19 @@ struct StreamWork {
   std::optional<BandPlan> plan;
 };
 
+// The stream's selection on the model, resolved by its first job (either pass).
+Result<bool> BandJob::resolve() const {
+  if (work->resolved) return true;
+  auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
+  if (!resolved) return resolved.error();
+  work->resolved.emplace(std::move(*resolved));
+  work->resolved->source.fill_tolerance = work->fill_tolerance;
+  return true;
+}
+
 std::optional<Result<BandReady>> BandJob::run() const {
   if (work->cancelled) return std::nullopt;
-  if (!work->resolved) {
-    auto resolved = resolve_selection(*work->model, work->selection, service->limits().max_selection_items);
-    if (!resolved) return Result<BandReady>(resolved.error());
-    work->resolved.emplace(std::move(*resolved));
-    work->resolved->source.fill_tolerance = work->fill_tolerance;
-  }
+  if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
   if (!work->plan || !work->plan->step_for(band) || !work->plan->step_for(last_band)) {
     auto plan = service->plan(*work->model, work->resolved->source, band, std::max(band, last_band));
     if (!plan) return Result<BandReady>(plan.error());
@@ -39,15 +44,27 @@ std::optional<Result<BandReady>> BandJob::run() const {
   }
   auto values = service->band(*work->model, work->resolved->source, band, work->plan->step_for(band));
   if (!values) return Result<BandReady>(values.error());
-  // Encoding and serializing here keeps the network threads to moving bytes.
+  return encoded(*values);
+}
+
+std::optional<Result<BandReady>> BandJob::run_if_stored() const {
+  if (work->cancelled) return std::nullopt;
+  if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
+  BandPtr stored = service->stored_band(*work->model, work->resolved->source, band);
+  if (!stored) return std::nullopt;
+  return encoded(stored);
+}
+
+// Encoding and serializing on the job's thread keeps the network threads to moving bytes.
+Result<BandReady> BandJob::encoded(const BandPtr& values) const {
   v1::ServerMessage message;
-  auto filled = wire::fill_band(**values, work->encoding, work->model->id, work->resolved->wire_selection_hash, stream.id,
-                          *message.mutable_band());
-  if (!filled) return Result<BandReady>(filled.error());
+  auto filled = wire::fill_band(*values, work->encoding, work->model->id, work->resolved->wire_selection_hash, stream.id,
+                                *message.mutable_band());
+  if (!filled) return filled.error();
   BandReady ready;
   ready.payload_bytes = message.band().payload().size();
   ready.message = std::make_shared<const std::string>(message.SerializeAsString());
-  return Result<BandReady>(std::move(ready));
+  return ready;
 }
 
 namespace {
@@ -166,9 +183,15 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
     return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_connection) +
                                                  " open streams per connection");
   }
-  if (!service_.try_open_stream()) {
-    return refuse(v1::ERROR_CODE_OVERLOADED, "server at its limit of " + std::to_string(limits.max_streams) +
-                                                 " open streams; retry later");
+  switch (service_.try_open_stream(peer_)) {
+    case AddressShares::Admit::kYes:
+      break;
+    case AddressShares::Admit::kTotalFull:
+      return refuse(v1::ERROR_CODE_OVERLOADED, "server at its limit of " + std::to_string(limits.max_streams) +
+                                                   " open streams; retry later");
+    case AddressShares::Admit::kAddressFull:
+      return refuse(v1::ERROR_CODE_OVERLOADED, "at most " + std::to_string(limits.max_streams_per_address) +
+                                                   " open streams per client address");
   }
   Stream stream;
   stream.serial = next_serial_++;
@@ -347,7 +370,7 @@ void StreamProtocol::fail_stream(std::uint32_t id, v1::ErrorCode code, const std
 void StreamProtocol::erase_stream(Streams::iterator it, StreamActions& out) {
   out.emplace_back(stream_action::CancelTimer{it->first});
   streams_.erase(it);
-  service_.close_stream();
+  service_.close_stream(peer_);
 }
 
 // `out` null: from the destructor, where nobody performs actions any more.
@@ -355,7 +378,7 @@ void StreamProtocol::abandon(StreamActions* out) {
   for (auto& [id, stream] : streams_) {
     stream.work->cancelled = true;
     if (out) out->emplace_back(stream_action::CancelTimer{id});
-    service_.close_stream();
+    service_.close_stream(peer_);
   }
   streams_.clear();
 }

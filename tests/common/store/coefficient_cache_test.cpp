@@ -359,6 +359,20 @@ TEST(CoefficientCache, RetiredLayoutEntriesAreReplaced) {
   EXPECT_EQ(magic, "CHIHATBF") << "rewritten as a band file";
 }
 
+// A forger's rewrite of a cache entry of band `band`: the real part of its first value set to
+// `value`, the SHA-1 recomputed so that every check of the format passes.
+void forge_first_value(const std::filesystem::path& path, int band, double value) {
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::size_t first_value = bytes.size() - 20 - 16 * band_size(band);
+  std::memcpy(bytes.data() + first_value, &value, sizeof value);
+  const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+  std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
 // Hostile cache directories (issue 21): a FIFO under a band file's name must not block (open
 // without O_NONBLOCK waited for a writer forever), and a forged file of NaNs with a valid
 // checksum must not be served: both are reported as damaged, removed and recomputed.
@@ -375,17 +389,7 @@ TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
   ASSERT_EQ(::mkfifo(band_file(dir.path(), s, 1).c_str(), 0600), 0);
   {
     // Band 2 rewritten with NaN values and a recomputed SHA-1: a forger's file, or a bug's.
-    const auto path = band_file(dir.path(), s, 2);
-    std::ifstream in(path, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    in.close();
-    const double nan = std::numeric_limits<double>::quiet_NaN();
-    const std::size_t first_value = bytes.size() - 20 - 16 * band_size(2);
-    std::memcpy(bytes.data() + first_value, &nan, sizeof nan);
-    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
-    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    forge_first_value(band_file(dir.path(), s, 2), 2, std::numeric_limits<double>::quiet_NaN());
   }
   Diagnostics log;
   options.diagnostics = log.sink();
@@ -401,6 +405,38 @@ TEST(CoefficientCache, FifosAndForgedNaNsAreRefused) {
   EXPECT_NE(messages[0].find("not a regular file"), std::string::npos) << messages[0];
   EXPECT_NE(messages[1].find("not finite"), std::string::npos) << messages[1];
   EXPECT_TRUE(std::filesystem::is_regular_file(band_file(dir.path(), s, 1))) << "rewritten as a band file";
+}
+
+// A forged file of finite values with a recomputed checksum (issue 21): values above the bound
+// |c_k| <= c_0 = V/L³ of a whole model are damage — reported, deleted, recomputed.
+TEST(CoefficientCache, ForgedValuesAboveTheSolidsBoundAreRefused) {
+  TempDir dir;
+  const ModelSource s = source_of(small_mesh());
+  CacheOptions options;
+  options.disk_directory = dir.path();
+  double c0 = 0;
+  {
+    CoefficientCache cache(options);
+    auto r = cache.bands(s, 0, 2);
+    ASSERT_TRUE(r);
+    c0 = std::abs((*r)[0]->values[0]);
+  }
+  ASSERT_LT(c0, 0.5);
+  {
+    // Finite, below 1, above this solid's c_0.
+    forge_first_value(band_file(dir.path(), s, 2), 2, 0.75);
+  }
+  Diagnostics log;
+  options.diagnostics = log.sink();
+  CoefficientCache cache(options);
+  std::vector<BandOrigin> origins;
+  auto r = cache.bands(s, 0, 2, [&](int, BandOrigin o) { origins.push_back(o); });
+  ASSERT_TRUE(r);
+  EXPECT_EQ(origins, (std::vector<BandOrigin>{BandOrigin::kDisk, BandOrigin::kDisk, BandOrigin::kComputed}));
+  for (const auto& c : (*r)[2]->values) EXPECT_LE(std::abs(c), c0);
+  EXPECT_EQ(cache.stats().corrupt_files, 1u);
+  ASSERT_EQ(log.lines.size(), 1u);
+  EXPECT_NE(log.lines[0].find("above the bound V/L^3"), std::string::npos) << log.lines[0];
 }
 
 TEST(CoefficientCache, DiskBudgetEvictsOldestFilesFirst) {
