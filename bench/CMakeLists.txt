@@ -35,6 +35,13 @@ if(TARGET chihat-server)
   add_dependencies(load_gen chihat-server)
 endif()
 
+# A shared-store (Redis) band hit against a local disk hit (docs/scaling.md, "Replicas").
+if(TARGET chihat_server_store)
+  chihat_bench_program(shared_store_bench SOURCES shared_store_bench.cpp
+                       LINK chihat::server_store chihat::test_support)
+  target_include_directories(shared_store_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+endif()
+
 # The full-spectrum engine against the paper's per-tetrahedron formula, voxels + FFT and the
 # exact engine (docs/PERFORMANCE.md). Uses FFTW directly for the voxel baseline.
 chihat_bench_program(spectrum_bench SOURCES spectrum_bench.cpp LINK chihat::common PkgConfig::FFTW3)

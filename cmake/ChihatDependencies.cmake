@@ -17,3 +17,6 @@ endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_library(FFTW3_THREADS_LIBRARY NAMES fftw3_threads HINTS ${FFTW3_LIBRARY_DIRS} REQUIRED)
+# hiredis 0.14 (libhiredis-dev): chihat-server --redis, replicas sharing a catalog and a band
+# store (server/store/). Optional: without it the server is built without --redis.
+pkg_check_modules(HIREDIS IMPORTED_TARGET hiredis)

@@ -6,6 +6,8 @@
 # possible (core/http_*.cpp for the message types, the three net/*.cpp for the sessions).
 add_library(chihat_server_core STATIC
   core/catalog.cpp
+  core/catalog_record.cpp
+  core/catalog_store.cpp
   core/compute_pool.cpp
   core/rate_limiter.cpp
   core/metrics.cpp
@@ -43,9 +45,20 @@ add_library(chihat::server_config ALIAS chihat_server_config)
 target_include_directories(chihat_server_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(chihat_server_config PUBLIC CLI11::CLI11 PRIVATE nlohmann_json::nlohmann_json chihat::warnings)
 
+# The Redis client and the replicas' shared store (--redis; docs/scaling.md), when hiredis is found.
+if(HIREDIS_FOUND)
+  add_library(chihat_server_store STATIC store/redis_client.cpp store/redis_store.cpp)
+  add_library(chihat::server_store ALIAS chihat_server_store)
+  target_link_libraries(chihat_server_store PUBLIC chihat::server_core PRIVATE PkgConfig::HIREDIS chihat::warnings)
+endif()
+
 add_executable(chihat-server main.cpp)
 target_link_libraries(chihat-server PRIVATE chihat::server_net chihat::server_config spdlog::spdlog CLI11::CLI11
                                             chihat::warnings)
+if(HIREDIS_FOUND)
+  target_link_libraries(chihat-server PRIVATE chihat::server_store)
+  target_compile_definitions(chihat-server PRIVATE CHIHAT_HAVE_REDIS=1)
+endif()
 target_compile_definitions(chihat-server PRIVATE CHIHAT_VERSION="${PROJECT_VERSION}")
 install(TARGETS chihat-server RUNTIME DESTINATION bin)
 add_subdirectory(fill)

@@ -1,6 +1,7 @@
 // chihat-server: streams the exact Fourier coefficients of the solids in a directory over HTTP
 // and WebSocket. Flags, config file, limits and endpoints: docs/server.md.
 
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,6 +17,10 @@
 #include <spdlog/spdlog.h>
 
 #include "config_file.hpp"
+#include "core/catalog_store.hpp"
+#ifdef CHIHAT_HAVE_REDIS
+#include "store/redis_store.hpp"
+#endif
 #include "core/limits.hpp"
 #include "core/service.hpp"
 #include "net/server.hpp"
@@ -65,10 +70,11 @@ std::chrono::milliseconds seconds(double s) {
 // Every flag of chihat-server, with its default.
 struct ServerFlags {
   std::string web_root = default_web_root();
-  std::string models_dir, cache_dir, listen = "127.0.0.1", token, token_file, log_level = "info";
+  std::string models_dir, cache_dir, data_dir, redis_url, listen = "127.0.0.1", token, token_file, log_level = "info";
   std::uint64_t memory_budget = std::uint64_t{512} << 20, disk_budget = std::uint64_t{4} << 30;
   int port = 8080, workers = 0, io_threads = 1;
   int precompute_bands = 32;
+  double redis_lease_s = 30;
   bool calibrate = true;
   std::vector<std::string> cors_origins;
   ServerLimits limits;
@@ -81,6 +87,16 @@ void add_service_flags(CLI::App& app, ServerFlags& f) {
   app.add_option("--models", f.models_dir, "Directory of meshes (OBJ/OFF/PLY/STL); each valid one is a model, id = file stem")
       ->check(CLI::ExistingDirectory);
   app.add_option("--cache-dir", f.cache_dir, "Directory for computed bands (kept across restarts); none: memory only");
+  app.add_option("--data-dir", f.data_dir,
+                 "Directory where uploads, edits and deletes are made durable before they are acknowledged "
+                 "(default: CACHE-DIR/catalog with --cache-dir; none: memory only)");
+  app.add_option("--redis", f.redis_url,
+                 "Share the catalog and the computed bands with other replicas through Redis: redis://HOST:PORT[/DB] "
+                 "or unix:///path/to.sock (docs/scaling.md)");
+  app.add_option("--redis-lease", f.redis_lease_s,
+                 "Seconds a replica's claim on computing a band lasts (others wait at most this long if it dies)")
+      ->check(CLI::Range(0.1, 3600.0))
+      ->capture_default_str();
   app.add_option("--memory-budget", f.memory_budget, "In-memory band cache budget")
       ->transform(CLI::AsSizeValue(false))
       ->capture_default_str();
@@ -185,6 +201,31 @@ std::variant<ServiceOptions, std::string> service_options(ServerFlags& f) {
     if (token.empty()) return "token file " + f.token_file + " is empty";
   }
   if (!token.empty()) options.write_tokens.push_back(token);
+  if (!f.redis_url.empty()) {
+    // The shared catalog is Redis' (what it keeps is what Redis' persistence keeps).
+    if (!f.data_dir.empty()) return "--data-dir and --redis: the catalog is kept in one place; give one of them";
+#ifdef CHIHAT_HAVE_REDIS
+    auto endpoint = parse_redis_url(f.redis_url);
+    if (!endpoint) return "--redis: " + endpoint.error().message;
+    RedisStoreOptions store_options;
+    store_options.lease = seconds(f.redis_lease_s);
+    auto store = std::make_shared<RedisStore>(*endpoint, store_options, [](bool error, const std::string& line) {
+      spdlog::log(error ? spdlog::level::err : spdlog::level::info, "{}", line);
+    });
+    options.catalog_backend = store;
+    options.cache.shared_store = store;
+    options.shared_store_status = [store] { return store->status(); };
+    return options;
+#else
+    return "--redis: this chihat-server was built without hiredis (libhiredis-dev)";
+#endif
+  }
+  if (f.data_dir.empty() && !f.cache_dir.empty()) f.data_dir = (std::filesystem::path(f.cache_dir) / "catalog").string();
+  if (!f.data_dir.empty()) {
+    auto store = DirectoryCatalogStore::open(f.data_dir);
+    if (!store) return "--data-dir: " + store.error().message;
+    options.catalog_backend = std::shared_ptr<DirectoryCatalogStore>(std::move(*store));
+  }
   return options;
 }
 
@@ -206,6 +247,44 @@ void load_models(Service& service, const ServerFlags& f) {
   spdlog::info("{} model(s) from {}", load.models.size(), f.models_dir);
 }
 
+// The writes kept in --data-dir, laid over --models; damaged records are logged and skipped.
+void restore_writes(Service& service, const DirectoryCatalogStore& store, const ServerFlags& f) {
+  const ServerLimits& limits = f.limits;
+  MeshLimits mesh_limits;
+  mesh_limits.max_triangles = limits.max_triangles_per_model;
+  mesh_limits.max_vertices = 3 * limits.max_triangles_per_model;
+  const CatalogOverlay overlay = store.load(mesh_limits, service.cache(), limits.max_band);
+  for (const auto& skipped : overlay.skipped) {
+    spdlog::error("catalog: skipping {}: {} (not served; the next write to this id replaces it)",
+                  skipped.path.string(), skipped.reason);
+  }
+  apply_overlay(service.catalog(), overlay);
+  for (const auto& model : overlay.models) service.precompute(model);
+  spdlog::info("catalog: {} model(s) written earlier and {} deletion(s) restored from {}{}", overlay.models.size(),
+               overlay.deleted.size(), store.directory().string(),
+               overlay.skipped.empty() ? "" : fmt::format(", {} damaged record(s) skipped", overlay.skipped.size()));
+}
+
+#ifdef CHIHAT_HAVE_REDIS
+// The shared catalog laid over --models, followed from now on (changes of other replicas within
+// a poll interval).
+void follow_shared_catalog(Service& service, RedisStore& store, const ServerFlags& f) {
+  MeshLimits mesh_limits;
+  mesh_limits.max_triangles = f.limits.max_triangles_per_model;
+  mesh_limits.max_vertices = 3 * f.limits.max_triangles_per_model;
+  const bool read = store.follow(service.catalog(), service.cache(), mesh_limits, f.limits.max_band,
+                                 [&service](ModelPtr model) { service.precompute(std::move(model)); });
+  if (read) {
+    spdlog::info("shared store {}: catalog read ({} model(s) now), bands shared, writes durable there",
+                 store.endpoint().describe(), service.catalog().size());
+  } else {
+    spdlog::error("shared store {} unreachable at start: serving --models and local tiers; the shared catalog "
+                  "is read when it answers, writes answer 503 until then",
+                  store.endpoint().describe());
+  }
+}
+#endif
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -223,6 +302,9 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 2;
   }
 
+  // hiredis writes to its sockets with write(2): a Redis that closed the connection must be an
+  // error on that command, not SIGPIPE ending the server.
+  std::signal(SIGPIPE, SIG_IGN);
   auto logger = spdlog::stderr_color_mt("chihat");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%^%l%$] %v");
@@ -243,8 +325,18 @@ int main(int argc, char** argv) {
                  m.calibration_seconds, m.frame_ns_per_pair, m.frame_build_ns_per_triangle, m.spectrum_scale);
   }
   if (!flags.models_dir.empty()) load_models(service, flags);
+  if (const auto* store = dynamic_cast<const DirectoryCatalogStore*>(service.options().catalog_backend.get())) {
+    restore_writes(service, *store, flags);
+  }
+#ifdef CHIHAT_HAVE_REDIS
+  auto* redis = dynamic_cast<RedisStore*>(service.options().catalog_backend.get());
+  if (redis) follow_shared_catalog(service, *redis, flags);
+#endif
   spdlog::info("{} computation thread(s), {} network thread(s), writing {}", service.pool().workers(), flags.io_threads,
-               service.writing_enabled() ? "enabled (bearer token)" : "disabled");
+               !service.writing_enabled()                      ? "disabled"
+               : service.options().catalog_backend != nullptr ? "enabled (bearer token), durable"
+                                                               : "enabled (bearer token), memory only: writes are lost "
+                                                                 "at exit (--data-dir or --cache-dir keeps them)");
 
   ListenOptions listen_options;
   listen_options.address = flags.listen;
@@ -265,6 +357,9 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
 
   server.run();
+#ifdef CHIHAT_HAVE_REDIS
+  if (redis) redis->stop();
+#endif
   spdlog::info("stopped");
   if (server.abandoned_computations()) {
     // Computations cannot be interrupted; the cache writes files atomically, so leaving now

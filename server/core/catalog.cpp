@@ -100,6 +100,80 @@ bool ModelCatalog::erase(std::string_view id) {
   return true;
 }
 
+WriteResult ModelCatalog::commit(std::string_view id, ModelPtr model, const ModelPtr* expected) {
+  std::lock_guard write_lock(write_mutex_);
+  std::uint64_t known = 0;
+  bool existed = false;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = models_.find(id);
+    existed = it != models_.end();
+    if (expected && (!existed || it->second != *expected)) {
+      return {WriteOutcome::kConflict, false, 0, "model '" + std::string(id) + "' changed during the edit; retry"};
+    }
+    if (!model && !existed) return {WriteOutcome::kNotFound, false, 0, "no model '" + std::string(id) + "'"};
+    if (auto r = revisions_.find(id); r != revisions_.end()) known = r->second;
+  }
+  WriteResult result;
+  if (backend_) {
+    result = backend_->store(id, model.get(), known);
+    if (result.outcome != WriteOutcome::kDone) return result;
+  } else {
+    result.revision = known + 1;
+  }
+  // Under the write lock still: a change applied from elsewhere meanwhile has a revision the
+  // backend refused to overwrite, so the order here is the backend's.
+  std::lock_guard lock(mutex_);
+  auto& latest = revisions_[std::string(id)];
+  auto it = models_.find(id);
+  result.created = it == models_.end();
+  if (latest > result.revision) return result;  // a later write from elsewhere is already here
+  latest = result.revision;
+  if (model) {
+    models_.insert_or_assign(std::string(id), std::move(model));
+  } else if (it != models_.end()) {
+    models_.erase(it);
+  }
+  return result;
+}
+
+WriteResult ModelCatalog::write(ModelPtr model) {
+  const std::string id = model->id;
+  return commit(id, std::move(model), nullptr);
+}
+
+WriteResult ModelCatalog::write_replacement(const ModelPtr& expected, ModelPtr replacement) {
+  return commit(expected->id, std::move(replacement), &expected);
+}
+
+WriteResult ModelCatalog::write_erase(std::string_view id) { return commit(id, nullptr, nullptr); }
+
+bool ModelCatalog::apply(std::string_view id, ModelPtr model, std::uint64_t revision) {
+  std::lock_guard lock(mutex_);
+  auto& known = revisions_[std::string(id)];
+  if (revision <= known) return false;
+  known = revision;
+  if (model) {
+    models_.insert_or_assign(std::string(id), std::move(model));
+  } else if (auto it = models_.find(id); it != models_.end()) {
+    models_.erase(it);
+  }
+  return true;
+}
+
+std::uint64_t ModelCatalog::revision(std::string_view id) const {
+  std::lock_guard lock(mutex_);
+  auto it = revisions_.find(id);
+  return it == revisions_.end() ? 0 : it->second;
+}
+
+std::uint64_t ModelCatalog::highest_revision() const {
+  std::lock_guard lock(mutex_);
+  std::uint64_t highest = 0;
+  for (const auto& [id, revision] : revisions_) highest = std::max(highest, revision);
+  return highest;
+}
+
 DirectoryLoad load_model_directory(const std::filesystem::path& directory, const MeshLimits& limits,
                                    CoefficientCache& cache, int max_band) {
   DirectoryLoad out;

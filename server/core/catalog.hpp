@@ -11,6 +11,7 @@
 // availability probe (at most max_band + 1 cache look-ups).
 
 #include <cstddef>
+#include <cstdint>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -67,6 +68,35 @@ ModelPtr make_model(std::string id, std::string name, std::shared_ptr<const Tria
 Result<ModelPtr> make_model(std::string id, std::string name, SolidMesh solid, CoefficientCache& cache,
                             int max_band);
 
+// What a catalog write came to.
+enum class WriteOutcome {
+  kDone,
+  kNotFound,     // DELETE or PATCH of an id the catalog does not hold
+  kConflict,     // another write to the id came first (this process or another replica)
+  kUnavailable,  // the backend could not make it durable (disk error, Redis unreachable)
+};
+
+struct WriteResult {
+  WriteOutcome outcome = WriteOutcome::kDone;
+  bool created = false;     // a PUT of an id that was not there
+  std::uint64_t revision = 0;
+  std::string message;      // why, when not kDone
+};
+
+// Where the catalog's writes are kept before they are acknowledged: a --data-dir directory
+// (catalog_store.hpp) or Redis (server/store/). Implementations are thread-safe.
+class CatalogBackend {
+ public:
+  virtual ~CatalogBackend() = default;
+  // What an acknowledged write survives: "disk" (a restart, a crash of the process or machine) or
+  // "redis" (what the Redis server's persistence keeps); without a backend, "memory".
+  virtual const char* durability() const = 0;
+  // Makes the record of `model` (a tombstone of `id` when null) durable, provided the id's
+  // revision there is still `expected` (0: never written); kDone with the new revision, else
+  // kConflict or kUnavailable with a message. Called under the catalog's write lock.
+  virtual WriteResult store(std::string_view id, const Model* model, std::uint64_t expected) = 0;
+};
+
 class ModelCatalog {
  public:
   ModelPtr find(std::string_view id) const;
@@ -79,9 +109,30 @@ class ModelCatalog {
   bool replace_if_current(const ModelPtr& expected, ModelPtr replacement);
   bool erase(std::string_view id);
 
+  // The writes of PUT, PATCH and DELETE: the backend makes each durable first, then it becomes
+  // visible; one at a time (a write lock: a backend's fsyncs or round trip each). Without a
+  // backend they are memory only. `backend` is not owned and is set before any write.
+  void set_backend(CatalogBackend* backend) { backend_ = backend; }
+  const char* durability() const { return backend_ ? backend_->durability() : "memory"; }
+  WriteResult write(ModelPtr model);
+  // kConflict when the id no longer maps to `expected` (the model the edit was built from).
+  WriteResult write_replacement(const ModelPtr& expected, ModelPtr replacement);
+  WriteResult write_erase(std::string_view id);
+  // A change made elsewhere (another replica, through the backend) at `revision`: applied when
+  // newer than what this catalog has of the id (then true). `model` null: the id was deleted.
+  bool apply(std::string_view id, ModelPtr model, std::uint64_t revision);
+  // The id's last revision known here (0: never written through a backend).
+  std::uint64_t revision(std::string_view id) const;
+  std::uint64_t highest_revision() const;
+
  private:
+  WriteResult commit(std::string_view id, ModelPtr model, const ModelPtr* expected);
+
   mutable std::mutex mutex_;
   std::map<std::string, ModelPtr, std::less<>> models_;
+  std::map<std::string, std::uint64_t, std::less<>> revisions_;  // deleted ids too
+  std::mutex write_mutex_;  // taken before mutex_; held across the backend's store
+  CatalogBackend* backend_ = nullptr;
 };
 
 struct SkippedFile {

@@ -32,9 +32,14 @@ Response route(Service& service, const Request& request, const Target& target) {
     if (!get) return method_not_allowed(service, request, "GET, HEAD");
     if (s[0] == "healthz") return json_response(service, request, http::status::ok, json{{"status", "ok"}});
     if (s[0] == "readyz") {
-      return service.ready()
-                 ? json_response(service, request, http::status::ok, json{{"status", "ready"}})
-                 : json_response(service, request, http::status::service_unavailable, json{{"status", "draining"}});
+      json body{{"status", service.ready() ? "ready" : "draining"}};
+      // A replica whose shared store is down still streams (local tiers, computation): it stays
+      // ready, and says so, while writes answer 503 (docs/scaling.md).
+      if (service.options().shared_store_status) {
+        body["shared_store"] = service.options().shared_store_status().up ? "up" : "unreachable";
+      }
+      return json_response(service, request, service.ready() ? http::status::ok : http::status::service_unavailable,
+                           body);
     }
     Response r = make_response(service, request, http::status::ok, service.metrics_text(),
                                "text/plain; version=0.0.4; charset=utf-8");

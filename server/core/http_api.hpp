@@ -54,6 +54,8 @@ inline constexpr const char* kPayloadTooLarge = "payload_too_large";
 inline constexpr const char* kRateLimited = "rate_limited";
 inline constexpr const char* kUnavailable = "unavailable";
 inline constexpr const char* kConflict = "conflict";
+// A write that could not be made durable (the data directory failed, Redis is unreachable).
+inline constexpr const char* kStoreUnavailable = "store_unavailable";
 inline constexpr const char* kUpgradeRequired = "upgrade_required";
 inline constexpr const char* kNotImplemented = "not_implemented";
 inline constexpr const char* kInternal = "internal";

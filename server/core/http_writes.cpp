@@ -98,6 +98,35 @@ Result<MeshEdit> parse_edit(std::string_view body) {
   return edit;
 }
 
+// A write the catalog did not take: nothing was acknowledged, nothing changed.
+Response write_refused(Service& service, const Request& request, const WriteResult& written) {
+  switch (written.outcome) {
+    case WriteOutcome::kNotFound:
+      return error_response(service, request, http::status::not_found, error_code::kNotFound, written.message);
+    case WriteOutcome::kConflict:
+      return error_response(service, request, http::status::conflict, error_code::kConflict, written.message);
+    case WriteOutcome::kDone:
+    case WriteOutcome::kUnavailable:
+      break;
+  }
+  Response r = error_response(service, request, http::status::service_unavailable, error_code::kStoreUnavailable,
+                              written.message);
+  r.set(http::field::retry_after, "1");
+  return r;
+}
+
+// What an acknowledged write survives (docs/server.md, "Durability"): "memory" (a restart loses
+// it), "disk" (--data-dir) or "redis" (--redis).
+constexpr const char* kDurabilityHeader = "Chihat-Durability";
+
+Response acknowledged(Service& service, const Request& request, http::status status, json body) {
+  const char* durability = service.catalog().durability();
+  if (!body.is_null()) body["durability"] = durability;
+  Response r = body.is_null() ? empty_response(service, request, status) : json_response(service, request, status, body);
+  r.set(kDurabilityHeader, durability);
+  return r;
+}
+
 }  // namespace
 
 Response put_model(Service& service, const Request& request, const Target& target, std::string_view id) {
@@ -124,12 +153,13 @@ Response put_model(Service& service, const Request& request, const Target& targe
   auto model = make_model(std::string(id), name ? name->substr(0, 256) : std::string(id), std::move(*solid),
                           service.cache(), service.limits().max_band);
   if (!model) return from_error(service, request, model.error());
-  const bool created = service.catalog().put(*model);
+  const WriteResult written = service.catalog().write(*model);
+  if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().uploads.fetch_add(1);
   service.precompute(*model);
   json body = model_json(**model, service.limits().max_band);
   body["warnings"] = warnings;
-  Response r = json_response(service, request, created ? http::status::created : http::status::ok, body);
+  Response r = acknowledged(service, request, written.created ? http::status::created : http::status::ok, body);
   r.set(http::field::location, "/v1/models/" + std::string(id));
   return r;
 }
@@ -176,22 +206,18 @@ Response patch_model(Service& service, const Request& request, const Target& tar
   }
   ModelPtr replacement =
       make_model(model->id, model->name, edited, stats, frame, service.cache(), service.limits().max_band);
-  if (!service.catalog().replace_if_current(model, replacement)) {
-    return error_response(service, request, http::status::conflict, error_code::kConflict,
-                          "model '" + model->id + "' changed during the edit; retry");
-  }
+  const WriteResult written = service.catalog().write_replacement(model, replacement);
+  if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().edits.fetch_add(1);
   service.precompute(replacement);
-  return json_response(service, request, http::status::ok, model_json(*replacement, service.limits().max_band));
+  return acknowledged(service, request, http::status::ok, model_json(*replacement, service.limits().max_band));
 }
 
 Response delete_model(Service& service, const Request& request, std::string_view id) {
-  if (!service.catalog().erase(id)) {
-    return error_response(service, request, http::status::not_found, error_code::kNotFound,
-                          "no model '" + std::string(id) + "'");
-  }
+  const WriteResult written = service.catalog().write_erase(id);
+  if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().deletes.fetch_add(1);
-  return empty_response(service, request, http::status::no_content);
+  return acknowledged(service, request, http::status::no_content, json());
 }
 
 }  // namespace chihat::server::api

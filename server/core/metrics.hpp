@@ -53,8 +53,18 @@ struct Metrics {
   std::map<int, std::uint64_t> requests_by_status_;
 };
 
+// The shared store of replicas (--redis, server/store/), when there is one.
+struct SharedStoreStatus {
+  bool configured = false;
+  bool up = false;
+  std::uint64_t errors = 0;           // commands that could not reach it
+  std::uint64_t catalog_changes = 0;  // catalog changes applied from other replicas
+  std::string endpoint;               // for /readyz
+};
+
 // What render_metrics needs besides the counters: point-in-time values owned by others.
 struct MetricsSnapshot {
+  SharedStoreStatus shared_store;
   CacheStats cache;
   std::size_t models = 0;
   std::size_t compute_queued = 0;

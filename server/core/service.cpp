@@ -58,7 +58,9 @@ Service::Service(ServiceOptions options, LogSink log)
       started_(std::chrono::steady_clock::now()),
       rate_limiter_(options_.limits.requests_per_second, options_.limits.request_burst),
       cache_(std::make_unique<CoefficientCache>(cache_options(options_.cache))),
-      pool_(resolve_workers(options_.workers)) {}
+      pool_(resolve_workers(options_.workers)) {
+  catalog_.set_backend(options_.catalog_backend.get());
+}
 
 Service::~Service() {
   pool_.stop();
@@ -270,6 +272,7 @@ MetricsSnapshot Service::snapshot() const {
   s.planner = cache_->planner().stats();
   s.compute_workers = pool_.workers();
   s.ready = ready();
+  if (options_.shared_store_status) s.shared_store = options_.shared_store_status();
   s.uptime_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
   return s;
 }

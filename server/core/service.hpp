@@ -44,6 +44,11 @@ struct ServiceOptions {
   // (ComputePool::submit_background: a client's request always goes first); -1: none.
   int precompute_bands = -1;
   std::string web_root;                    // the web viewer's files (http_static.cpp); empty: not served
+  // Where PUT, PATCH and DELETE are made durable before they are acknowledged (catalog.hpp);
+  // null: memory only (write answers say so).
+  std::shared_ptr<CatalogBackend> catalog_backend;
+  // The shared store's state for /metrics and /readyz (--redis); unset: none.
+  std::function<SharedStoreStatus()> shared_store_status;
 };
 
 class Service {

@@ -15,4 +15,9 @@ target_link_libraries(chihat_fill_plan PUBLIC chihat::common PRIVATE chihat::war
 
 add_executable(chihat-fill main.cpp)
 target_link_libraries(chihat-fill PRIVATE chihat::fill_plan MPI::MPI_CXX CLI11::CLI11 TBB::tbb chihat::warnings)
+# --redis: the replicas' shared band store (server/store/), when hiredis is found.
+if(TARGET chihat_server_store)
+  target_link_libraries(chihat-fill PRIVATE chihat::server_store)
+  target_compile_definitions(chihat-fill PRIVATE CHIHAT_HAVE_REDIS=1)
+endif()
 install(TARGETS chihat-fill RUNTIME DESTINATION bin)

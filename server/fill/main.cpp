@@ -34,6 +34,9 @@
 #include "chihat/store/coefficient_cache.hpp"
 #include "chihat/store/whole_model.hpp"
 #include "fill/fill_plan.hpp"
+#ifdef CHIHAT_HAVE_REDIS
+#include "store/redis_store.hpp"
+#endif
 
 namespace {
 
@@ -45,7 +48,7 @@ constexpr int kExitUsage = 2;
 constexpr int kExitFailed = 1;
 
 struct Flags {
-  std::string mesh, cache_dir, output;
+  std::string mesh, cache_dir, output, redis_url;
   int to = -1;
   int threads = 0;
   double tolerance = FillOptions{}.tolerance;
@@ -161,6 +164,19 @@ int run(const Flags& flags, const Rank& me) {
             " coefficients, more than one MPI reduction moves (" + std::to_string(INT_MAX / 2) + ")";
   }
   if (error.empty() && !flags.cache_dir.empty()) error = check_cache_dir(flags.cache_dir, r);
+#ifdef CHIHAT_HAVE_REDIS
+  // The replicas' shared band store (--redis): reachable from every rank before any work.
+  std::shared_ptr<server::RedisStore> redis;
+  if (error.empty() && !flags.redis_url.empty()) {
+    auto endpoint = server::parse_redis_url(flags.redis_url);
+    if (!endpoint) {
+      error = endpoint.error().message;
+    } else {
+      redis = std::make_shared<server::RedisStore>(*endpoint, server::RedisStoreOptions{});
+      if (auto pong = redis->ping(); !pong.empty()) error = pong;
+    }
+  }
+#endif
   if (!me.all_ok("inputs", error)) return kExitFailed;
   const ModelKey key = model_key(*source);
   if (r == 0) {
@@ -248,9 +264,13 @@ int run(const Flags& flags, const Rank& me) {
   // Stage 5: each owner writes its bands (atomic files, cache_entry_file.cpp's format through
   // CoefficientCache::put); -o: rank 0 gathers every band into one model file.
   const double t_write = me.seconds();
-  if (!flags.cache_dir.empty() && own_to >= own_from) {
+  if ((!flags.cache_dir.empty() || !flags.redis_url.empty()) && own_to >= own_from) {
     CacheOptions cache_options;
     cache_options.disk_directory = flags.cache_dir;
+#ifdef CHIHAT_HAVE_REDIS
+    cache_options.shared_store = redis;
+    const std::uint64_t redis_errors = redis ? redis->status().errors : 0;
+#endif
     cache_options.memory_budget_bytes = 0;  // write-through only: nothing is kept in memory
     // Never evict: the directory may hold other models' bands, and budgets are the server's.
     cache_options.disk_budget_bytes = UINT64_MAX;
@@ -267,13 +287,24 @@ int run(const Flags& flags, const Rank& me) {
       if (auto put = cache.put(key, std::move(values)); !put) error = put.error().message;
     }
     const CacheStats stats = cache.stats();
-    if (error.empty() && (!stats.disk_enabled || stats.disk_write_failures > 0 ||
-                          stats.disk_writes != static_cast<std::uint64_t>(own_to - own_from + 1))) {
+    const auto count = static_cast<std::uint64_t>(own_to - own_from + 1);
+    if (error.empty() && !flags.cache_dir.empty() &&
+        (!stats.disk_enabled || stats.disk_write_failures > 0 || stats.disk_writes != count)) {
       error = "writing bands " + std::to_string(own_from) + ".." + std::to_string(own_to) + " to " + flags.cache_dir +
               " failed (" + std::to_string(stats.disk_writes) + " written): " + diagnostics;
     }
+#ifdef CHIHAT_HAVE_REDIS
+    if (error.empty() && redis && (stats.shared_writes != count || redis->status().errors != redis_errors)) {
+      error = "writing bands " + std::to_string(own_from) + ".." + std::to_string(own_to) + " to " +
+              redis->endpoint().describe() + " failed (" + std::to_string(redis->status().errors - redis_errors) +
+              " failed command(s))";
+    }
+#endif
     if (error.empty()) {
-      me.say("wrote bands %d..%d to %s in %.2f s", own_from, own_to, flags.cache_dir.c_str(), me.seconds() - t_write);
+      const std::string where = flags.cache_dir.empty() ? flags.redis_url
+                                : flags.redis_url.empty() ? flags.cache_dir
+                                                          : flags.cache_dir + " and " + flags.redis_url;
+      me.say("wrote bands %d..%d to %s in %.2f s", own_from, own_to, where.c_str(), me.seconds() - t_write);
     }
   }
   if (!flags.output.empty()) {
@@ -341,11 +372,20 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "exact", "spectrum"}))
       ->capture_default_str();
   app.add_flag("--measure-fft", flags.measure_fft, "Plan the spectrum's FFT with FFTW_MEASURE (seconds of planning)");
-  app.footer("Redis output (--redis URL) is not available yet.");
+  auto* redis = app.add_option("--redis", flags.redis_url,
+                                "Also (or only) write every band into the replicas' shared band store: "
+                                "redis://HOST:PORT[/DB] or unix:///path.sock (docs/scaling.md)");
+  redis->excludes(out);
+  out->excludes(redis);
   int rc = 0;
   try {
     app.parse(argc, argv);
-    if (flags.cache_dir.empty() && flags.output.empty()) throw CLI::RequiredError("--cache-dir or -o");
+    if (flags.cache_dir.empty() && flags.output.empty() && flags.redis_url.empty()) {
+      throw CLI::RequiredError("--cache-dir, --redis or -o");
+    }
+#ifndef CHIHAT_HAVE_REDIS
+    if (!flags.redis_url.empty()) throw CLI::ValidationError("--redis", "this chihat-fill was built without hiredis");
+#endif
     if (flags.engine == "spectrum" && (flags.tolerance <= 0 || flags.to < 1 || flags.to > SpectrumEngine::kMaxBand)) {
       throw CLI::ValidationError("--engine spectrum", "needs --tolerance > 0 and 1 <= --to <= " +
                                                           std::to_string(SpectrumEngine::kMaxBand));

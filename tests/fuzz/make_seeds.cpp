@@ -20,6 +20,7 @@
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "chihat/wire/wire.hpp"
+#include "core/catalog_record.hpp"
 #include "core/model_wire.hpp"
 #include "fuzz_support.hpp"
 #include "support/client_messages.hpp"
@@ -134,7 +135,10 @@ void mesh_seeds() {
     put("fuzz_mesh_ply_binary", stem + "-be-float.ply", ply_big_endian(*mesh));
     put("fuzz_mesh_stl_ascii", stem + ".stl", stl_ascii(*mesh));
     put("fuzz_mesh_stl_binary", stem + ".stl", stl_binary(*mesh));
+    auto frame = ModelFrame::around(bounding_box(*mesh));
+    if (frame) put("fuzz_catalog_record", stem + ".chm", server::encode_catalog_record(stem, name, *frame, *mesh));
   }
+  put("fuzz_catalog_record", "tombstone.chm", server::encode_catalog_tombstone("deleted-id"));
   // The hostile files go to the reader of their extension (all of them to the sniffing OBJ path
   // is pointless: each reader refuses other formats at the first line).
   for (const auto& entry : fs::directory_iterator(data / "bad")) {

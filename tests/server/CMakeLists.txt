@@ -11,6 +11,7 @@ add_executable(chihat_server_tests
   hostile_http_test.cpp
   config_file_test.cpp
   http_static_test.cpp
+  catalog_store_test.cpp
 )
 target_link_libraries(chihat_server_tests PRIVATE chihat::server_net chihat::server_core nlohmann_json::nlohmann_json
                                                   GTest::gtest GTest::gtest_main chihat::test_support chihat::server_config
@@ -25,7 +26,7 @@ gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT
 
 # chihat_fault_tests: SIGKILL/restart cycles and a full disk against chihat-server child processes
 # (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs.
-add_executable(chihat_fault_tests fault_test.cpp)
+add_executable(chihat_fault_tests fault_test.cpp durability_test.cpp)
 target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main
                                                  chihat::test_support chihat::warnings)
 target_include_directories(chihat_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
@@ -55,15 +56,36 @@ if(TARGET chihat-fill)
     CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>"
     CHIHAT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
   add_dependencies(chihat_fill_tests chihat-fill chihat-server)
+  if(TARGET chihat_server_store)
+    target_compile_definitions(chihat_fill_tests PRIVATE CHIHAT_FILL_HAS_REDIS=1)
+  endif()
   add_test(NAME FillPlan COMMAND chihat_fill_tests --gtest_filter=FillPlan.*)
   set_tests_properties(FillPlan PROPERTIES TIMEOUT 120 LABELS server)
   if(MPIEXEC_EXECUTABLE AND NOT CHIHAT_SANITIZE)
     foreach(name TwoRanksSpectrumMatchesOneProcess TwoRanksExactMatchesOneProcess
                  ThreeRanksOversubscribedMatchOneProcess ServerServesTheFilledBandsFromDisk
-                 ARankKilledDuringTheComputationFailsTheJobAndWritesNothing ClearErrorsAloneAndUnderMpirun)
+                 ARankKilledDuringTheComputationFailsTheJobAndWritesNothing ClearErrorsAloneAndUnderMpirun
+                 RedisOutputIsServedByAReplicaWithoutComputing)
       add_test(NAME FillMpi.${name} COMMAND chihat_fill_tests --gtest_filter=FillMpi.${name})
       set_tests_properties(FillMpi.${name} PROPERTIES TIMEOUT 180 LABELS server
         ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
     endforeach()
   endif()
+endif()
+
+# chihat_replica_tests: chihat-server replicas sharing a real redis-server on a unix socket
+# (--redis; docs/scaling.md). Built when hiredis is found; the tests skip when redis-server is
+# not installed.
+if(TARGET chihat_server_store)
+  add_executable(chihat_replica_tests replica_test.cpp)
+  target_link_libraries(chihat_replica_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json
+                                                     GTest::gtest GTest::gtest_main chihat::test_support chihat::warnings)
+  target_include_directories(chihat_replica_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_definitions(chihat_replica_tests PRIVATE
+    CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+  add_dependencies(chihat_replica_tests chihat-server)
+  gtest_discover_tests(chihat_replica_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
 endif()

@@ -27,6 +27,7 @@
 #include "fill/fill_plan.hpp"
 #include "support/child_process.hpp"
 #include "support/metrics_text.hpp"
+#include "support/redis_server.hpp"
 #include "support/temp_dir.hpp"
 #include "support/ws_test_client.hpp"
 
@@ -244,6 +245,55 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   EXPECT_EQ(test::metric(metrics, "chihat_cache_misses_total").value_or(-1), 0) << metrics;
   EXPECT_EQ(server.terminate(), 0);
 }
+
+#ifdef CHIHAT_FILL_HAS_REDIS
+TEST(FillMpi, RedisOutputIsServedByAReplicaWithoutComputing) {
+  // chihat-fill --redis (one process, no mpirun: the Redis write is the same on every rank) into
+  // a real redis-server, then a chihat-server replica on it without a cache directory: every
+  // band comes from the shared store (issue 19, the last item; docs/scaling.md).
+  if (!test::RedisServer::available()) GTEST_SKIP() << "redis-server is not installed (scripts/setup installs it)";
+  const fs::path mesh = repository_mesh("tests/data/reference", "knight-1k.ply");
+  const Loaded m = load(mesh);
+  const int B = 10;
+  test::TempDir dir;
+  test::RedisServer redis(dir.path());
+  ASSERT_TRUE(redis.start());
+  const fs::path models = dir.path() / "models";
+  fs::create_directories(models);
+  fs::copy_file(mesh, models / "knight-1k.ply");
+  const FillRun run = run_fill({mesh.string(), "--to", std::to_string(B), "--redis", redis.url()}, 0);
+  ASSERT_EQ(run.code, 0) << run.output;
+  EXPECT_NE(run.output.find("wrote bands 0.." + std::to_string(B) + " to " + redis.url()), std::string::npos)
+      << run.output;
+
+  test::ChildProcess server(test::command_line(CHIHAT_SERVER_PATH, {"--models", models.string(), "--redis", redis.url(),
+                                                                    "--precompute-bands", "-1", "--no-calibrate",
+                                                                    "--port", "0", "--log-level", "warn"}));
+  const std::uint16_t port = server.wait_listening();
+  ASSERT_NE(port, 0);
+  const auto answer = test::http_request(port, test::http::verb::get,
+                                         "/v1/models/knight-1k/bands?from=0&to=" + std::to_string(B) +
+                                             "&encoding=float64&format=json");
+  ASSERT_EQ(answer.status(), 200u) << answer.response.body();
+  const auto json = nlohmann::json::parse(answer.response.body());
+  std::vector<std::vector<std::complex<double>>> served;
+  for (const auto& band : json.at("bands")) {
+    served.emplace_back();
+    for (const auto& v : band.at("values")) served.back().emplace_back(v.at("re").get<double>(), v.at("im").get<double>());
+  }
+  EXPECT_LE(max_difference(served, exact_bands(m, B), m.solid.report.volume, m.frame.period()), 1e-12);
+  const std::string metrics = test::http_request(port, test::http::verb::get, "/metrics").response.body();
+  EXPECT_EQ(test::metric(metrics, "chihat_cache_computed_coefficients_total").value_or(-1), 0) << metrics;
+  EXPECT_EQ(test::metric(metrics, "chihat_cache_shared_hits_total").value_or(-1), B + 1) << metrics;
+
+  // Redis gone before the computation: refused at the inputs, nothing computed.
+  redis.stop();
+  const FillRun refused = run_fill({mesh.string(), "--to", "2", "--redis", redis.url()}, 0);
+  EXPECT_NE(refused.code, 0);
+  EXPECT_NE(refused.output.find("cannot connect"), std::string::npos) << refused.output;
+  EXPECT_EQ(server.terminate(), 0);
+}
+#endif
 
 // The pids of the processes whose parent is `parent` and whose command name is `name`.
 std::vector<pid_t> children_named(pid_t parent, const std::string& name) {

@@ -85,6 +85,16 @@ struct CoefficientCache::State {
   BandPtr disk_load(const ModelKey& key, const std::string& key_text, const std::string& digest, int band);
   void disk_store(const ModelKey& key, const std::string& key_text, const std::string& digest,
                   const BandValues& values);
+  // The shared store's entry of (key, band), checked like a disk file; nullptr when absent,
+  // unreachable or damaged (reported).
+  BandPtr shared_load(const ModelKey& key, const std::string& key_text, const std::string& digest, int band);
+  void shared_save(const ModelKey& key, const std::string& key_text, const std::string& digest,
+                   const BandValues& values);
+  // A miss in memory and on disk with a shared store: its entry, or the band computed under
+  // its lease (saved there before the lease is released), or — another process holding the
+  // lease — its result once it appears (`how` says which).
+  Result<BandPtr> shared_get(const ModelSource& source, const ModelKey& key, const std::string& key_text,
+                             const std::string& digest, int band, const PlanStep* step, BandOrigin& how);
   // A miss: the planner computes band `band` as `step` says (nullptr: a plan of it alone).
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, const PlanStep* step);
   // Memory, then disk (read back into memory); never computes. Hits counted when `count_hits`.

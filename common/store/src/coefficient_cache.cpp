@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <chrono>
 #include <span>
+#include <thread>
 #include <utility>
 
 #include "cache_entry_file.hpp"
@@ -149,6 +151,8 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
     if (BandPtr loaded = disk_enabled ? disk_load(key, key_text, digest, band) : nullptr) {
       how = BandOrigin::kDisk;
       result.emplace(std::move(loaded));
+    } else if (options.shared_store) {
+      result.emplace(shared_get(source, key, key_text, digest, band, step, how));
     } else {
       result.emplace(compute(source, key, band, step));
     }
@@ -166,6 +170,7 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
     if (result->ok()) {
       memory_put_locked(id, result->value());
       if (how == BandOrigin::kDisk) ++stats.disk_hits;
+      if (how == BandOrigin::kSharedStore) ++stats.shared_hits;
     }
   }
   flight->promise.set_value(*result);
@@ -180,9 +185,88 @@ Result<BandPtr> CoefficientCache::State::get(const ModelSource& source, const Mo
       state.flights.erase(id);
     }
   } unregister{*this, id};
-  if (how == BandOrigin::kComputed && result->ok() && disk_enabled) disk_store(key, key_text, digest, *result->value());
+  if ((how == BandOrigin::kComputed || how == BandOrigin::kSharedStore) && result->ok() && disk_enabled) {
+    disk_store(key, key_text, digest, *result->value());
+  }
   if (origin) *origin = how;
   return std::move(*result);
+}
+
+BandPtr CoefficientCache::State::shared_load(const ModelKey& key, const std::string& key_text,
+                                             const std::string& digest, int band) {
+  const std::string name = file_name(digest, band);
+  const std::optional<std::string> bytes = options.shared_store->load(name);
+  if (!bytes) return nullptr;
+  EntryProblem problem = EntryProblem::kDamaged;
+  std::string reason;
+  std::optional<BandValues> decoded = decode(*bytes, key, key_text, band, problem, reason);
+  if (!decoded) {
+    {
+      std::lock_guard lock(mutex);
+      ++stats.shared_damaged;
+    }
+    report("coefficient cache: shared store entry " + name + " refused (" + reason + "); computing it again");
+    return nullptr;
+  }
+  return std::make_shared<const BandValues>(std::move(*decoded));
+}
+
+void CoefficientCache::State::shared_save(const ModelKey& key, const std::string& key_text, const std::string& digest,
+                                          const BandValues& values) {
+  const Result<std::string> encoded = encode(key, key_text, values);
+  if (!encoded) return;  // the disk tier reports values a band file refuses
+  options.shared_store->save(file_name(digest, values.band), *encoded);
+  std::lock_guard lock(mutex);
+  ++stats.shared_writes;
+}
+
+Result<BandPtr> CoefficientCache::State::shared_get(const ModelSource& source, const ModelKey& key,
+                                                    const std::string& key_text, const std::string& digest, int band,
+                                                    const PlanStep* step, BandOrigin& how) {
+  SharedBandStore& shared = *options.shared_store;
+  const std::string name = file_name(digest, band);
+  // A holder computing past its lease (leases are not renewed) is not waited for any longer:
+  // the band is then computed here too, which costs work, never correctness.
+  const auto give_up = std::chrono::steady_clock::now() + shared.lease_duration() + std::chrono::seconds(1);
+  auto pause = std::chrono::milliseconds(5);
+  bool waited = false;
+  for (;;) {
+    if (BandPtr hit = shared_load(key, key_text, digest, band)) {
+      how = BandOrigin::kSharedStore;
+      return hit;
+    }
+    const SharedBandStore::Lease lease = std::chrono::steady_clock::now() < give_up
+                                             ? shared.try_lease(name)
+                                             : SharedBandStore::Lease::kUnavailable;
+    if (lease != SharedBandStore::Lease::kHeldElsewhere) {
+      // Saved by a holder that released between the load above and this lease.
+      if (lease == SharedBandStore::Lease::kTaken) {
+        if (BandPtr hit = shared_load(key, key_text, digest, band)) {
+          shared.release(name);
+          how = BandOrigin::kSharedStore;
+          return hit;
+        }
+      }
+      struct Release {
+        SharedBandStore* store;
+        const std::string& name;
+        ~Release() {
+          if (store) store->release(name);
+        }
+      } release{lease == SharedBandStore::Lease::kTaken ? &shared : nullptr, name};
+      how = BandOrigin::kComputed;
+      Result<BandPtr> values = compute(source, key, band, step);
+      if (values) shared_save(key, key_text, digest, *values.value());
+      return values;
+    }
+    if (!waited) {
+      waited = true;
+      std::lock_guard lock(mutex);
+      ++stats.shared_lease_waits;
+    }
+    std::this_thread::sleep_for(pause);
+    pause = std::min(pause * 2, std::chrono::milliseconds(100));
+  }
 }
 
 namespace {
@@ -260,13 +344,23 @@ BandPtr CoefficientCache::State::lookup(const ModelKey& key, int b, bool count_h
       return hit;
     }
   }
-  if (!disk_enabled) return nullptr;
-  BandPtr loaded = disk_load(key, text, sha1_hex(text), b);
+  const std::string digest = sha1_hex(text);
+  BandPtr loaded = disk_enabled ? disk_load(key, text, digest, b) : nullptr;
   if (loaded) {
     std::lock_guard lock(mutex);
     if (count_hits) ++stats.disk_hits;
     memory_put_locked(id, loaded);
+    return loaded;
   }
+  if (!options.shared_store) return nullptr;
+  loaded = shared_load(key, text, digest, b);
+  if (!loaded) return nullptr;
+  {
+    std::lock_guard lock(mutex);
+    if (count_hits) ++stats.shared_hits;
+    memory_put_locked(id, loaded);
+  }
+  if (disk_enabled) disk_store(key, text, digest, *loaded);
   return loaded;
 }
 
@@ -280,6 +374,7 @@ void CoefficientCache::State::store(const ModelKey& key, const BandPtr& values, 
     on_disk = keep_written_file && disk.count(file_name(digest, values->band)) != 0;
   }
   if (disk_enabled && !on_disk) disk_store(key, text, digest, *values);
+  if (options.shared_store && !on_disk) shared_save(key, text, digest, *values);
 }
 
 Result<bool> CoefficientCache::put(const ModelKey& key, BandPtr values) {

@@ -17,6 +17,10 @@
 // the key's frame and the key text, SHA-1 checked.
 // A file that fails any check (size, magic, version, key, band, frame, checksum) is reported
 // through CacheOptions::diagnostics, deleted, recomputed and rewritten; it is never served.
+// With CacheOptions::shared_store, a miss in memory and on disk reads the shared store next and,
+// absent there, takes its lease before computing (another process holding it: poll the store
+// until its lease ends); computed and stored bands are saved to it too, and a shared hit is
+// kept on disk and in memory like a computed band. Its entries are checked like disk files.
 // Disk eviction removes the least recently used files first (file mtime, refreshed on a hit, so
 // the order survives restarts) once the directory holds more than disk_budget_bytes.
 //
@@ -46,6 +50,7 @@
 #include "chihat/bands/bands.hpp"
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/store/band_planner.hpp"
+#include "chihat/store/shared_band_store.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/exact/model_frame.hpp"
 #include "chihat/base/result.hpp"
@@ -105,6 +110,7 @@ enum class BandOrigin {
   kDisk,      // read back from the cache directory
   kComputed,  // computed by this call
   kShared,    // computed by a concurrent call for the same band, which this one waited for
+  kSharedStore,  // read from the shared band store (another process computed it)
 };
 
 struct CacheOptions {
@@ -116,6 +122,9 @@ struct CacheOptions {
   std::function<void(std::string_view)> diagnostics;
   // Called before each band is computed (not for hits); for tests and instrumentation.
   std::function<void(const ModelKey&, int band)> on_compute;
+  // A store shared with other processes, consulted after memory and disk and before computing,
+  // with its leases as single flight across processes (shared_band_store.hpp); null: none.
+  std::shared_ptr<SharedBandStore> shared_store;
   // The planner's options (engines, fills, kept engines) when the cache makes its own planner;
   // its diagnostics default to the cache's.
   PlannerOptions planner;
@@ -139,6 +148,10 @@ struct CacheStats {
   std::uint64_t spectrum_fills = 0;        // full-spectrum (SpectrumEngine) computations
   std::uint64_t prefetched_bands = 0;      // bands a band() fill stored beyond the one asked for
   std::uint64_t derived_bands = 0;         // selection bands derived from a nearby selection's
+  std::uint64_t shared_hits = 0;           // bands read from the shared store
+  std::uint64_t shared_writes = 0;         // bands saved to it
+  std::uint64_t shared_lease_waits = 0;    // misses that waited for another process's lease
+  std::uint64_t shared_damaged = 0;        // entries refused by the checks (recomputed)
   std::size_t memory_entries = 0;
   std::size_t memory_bytes = 0;
   std::size_t disk_files = 0;

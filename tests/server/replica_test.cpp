@@ -1,0 +1,263 @@
+// Replicas sharing one real redis-server (issue 18; docs/scaling.md): a band computed by one is
+// served by the other without computing; two cold replicas compute each band once; catalog
+// changes reach the other replica within a second and survive a SIGKILL; two writes of one id at
+// once: one wins, the other gets 409; Redis gone: streams go on, writes answer 503
+// store_unavailable, /readyz and /metrics say so, and the replicas recover when it returns.
+// redis-server runs on a unix socket in a temporary directory (tests/support/redis_server.hpp).
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "chihat/bands/bands.hpp"
+#include "net_test_client.hpp"
+#include "server_child.hpp"
+#include "support/metrics_text.hpp"
+#include "support/redis_server.hpp"
+#include "support/temp_dir.hpp"
+#include "support/test_support.hpp"
+
+namespace chihat::server {
+namespace {
+
+using namespace test::net_test_names;
+using chihat::test::RedisServer;
+using chihat::test::TempDir;
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+std::string read_file(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+fs::path reference(const std::string& name) { return chihat::test::data_dir() / "reference" / name; }
+
+HttpResult write(std::uint16_t port, http::verb method, const std::string& target, std::string body = {}) {
+  return http_request(port, method, target, std::move(body),
+                      {{http::field::authorization, std::string("Bearer ") + test::kWriteToken}});
+}
+
+double metric(std::uint16_t port, const std::string& name) {
+  return chihat::test::metric(http_request(port, http::verb::get, "/metrics").response.body(), name).value_or(-1);
+}
+
+std::string content_hash(std::uint16_t port, const std::string& id) {
+  const HttpResult r = http_request(port, http::verb::get, "/v1/models/" + id);
+  return r.status() == 200 ? json::parse(r.response.body())["content_hash"].get<std::string>() : "";
+}
+
+// Polls until `done` (every 20 ms, up to `limit`): the time it took, or nullopt.
+template <class F>
+std::optional<std::chrono::milliseconds> within(std::chrono::milliseconds limit, F done) {
+  const auto start = Clock::now();
+  while (Clock::now() - start < limit) {
+    if (done()) return std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start);
+    std::this_thread::sleep_for(20ms);
+  }
+  return std::nullopt;
+}
+
+class Replicas : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!RedisServer::available()) GTEST_SKIP() << "redis-server is not installed (scripts/setup installs it)";
+    models_ = dir_ / "models";
+    fs::create_directories(models_);
+    for (const char* name : {"knight-1k.ply", "tetrahedron.off"}) fs::copy_file(reference(name), models_ / name);
+    ASSERT_TRUE(redis_.start()) << "redis-server did not start";
+  }
+  std::vector<std::string> flags(const std::string& name) const {
+    return {"--models", models_.string(), "--redis", redis_.url(), "--cache-dir", (dir_ / name).string(),
+            "--max-band", "12", "--redis-lease", "5"};
+  }
+  std::unique_ptr<test::ServerChild> replica(const std::string& name) const {
+    auto r = std::make_unique<test::ServerChild>(flags(name), dir_ / (name + ".log"));
+    EXPECT_NE(r->port(), 0) << r->log();
+    return r;
+  }
+
+  TempDir dir_{"chihat-replicas-"};
+  fs::path models_;
+  RedisServer redis_{dir_.path()};
+};
+
+TEST_F(Replicas, ABandComputedByOneIsServedByTheOtherWithoutComputing) {
+  auto a = replica("a");
+  auto b = replica("b");
+  const std::string target = "/v1/models/knight-1k/bands?from=0&to=10&encoding=float64";
+  const HttpResult first = http_request(a->port(), http::verb::get, target);
+  ASSERT_EQ(first.status(), 200u) << first.response.body();
+  EXPECT_GT(metric(a->port(), "chihat_cache_computed_coefficients_total"), 0);
+  const HttpResult second = http_request(b->port(), http::verb::get, target);
+  ASSERT_EQ(second.status(), 200u);
+  EXPECT_EQ(second.response.body(), first.response.body());
+  EXPECT_EQ(metric(b->port(), "chihat_cache_computed_coefficients_total"), 0);
+  EXPECT_EQ(metric(b->port(), "chihat_cache_shared_hits_total"), 11);
+  EXPECT_EQ(metric(b->port(), "chihat_shared_store_up"), 1);
+  // Kept on B's disk too: a restart of B without Redis still has them.
+  EXPECT_EQ(metric(b->port(), "chihat_cache_disk_files"), 11);
+}
+
+TEST_F(Replicas, TwoColdReplicasComputeEachBandOnce) {
+  auto a = replica("a");
+  auto b = replica("b");
+  const std::string target = "/v1/models/knight-1k/bands?from=0&to=12&encoding=float64";
+  auto ask = [&](std::uint16_t port) { return http_request(port, http::verb::get, target); };
+  auto fa = std::async(std::launch::async, ask, a->port());
+  auto fb = std::async(std::launch::async, ask, b->port());
+  const HttpResult ra = fa.get(), rb = fb.get();
+  ASSERT_EQ(ra.status(), 200u);
+  ASSERT_EQ(rb.status(), 200u);
+  EXPECT_EQ(ra.response.body(), rb.response.body());
+  const double computed = metric(a->port(), "chihat_cache_computed_coefficients_total") +
+                          metric(b->port(), "chihat_cache_computed_coefficients_total");
+  EXPECT_EQ(computed, static_cast<double>(cumulative_size(12)));
+}
+
+TEST_F(Replicas, CatalogChangesReachTheOtherReplicaWithinASecondAndSurviveSigkill) {
+  auto a = replica("a");
+  auto b = replica("b");
+  ASSERT_EQ(write(a->port(), http::verb::put, "/v1/models/shared", read_file(reference("torus-32x16.off"))).status(),
+            201u);
+  const std::string put_hash = content_hash(a->port(), "shared");
+  auto seen = within(1000ms, [&] { return content_hash(b->port(), "shared") == put_hash; });
+  ASSERT_TRUE(seen) << "the upload did not reach the other replica within a second";
+  std::printf("upload seen by the other replica after %lld ms\n", static_cast<long long>(seen->count()));
+
+  // Edit on B (moving a vertex of the tetrahedron outward), seen by A.
+  const json edit = {{"moved_vertices", json::array({json{{"vertex", 0}, {"position", {-0.01, -0.01, -0.01}}}})}};
+  const HttpResult patch = write(b->port(), http::verb::patch, "/v1/models/tetrahedron", edit.dump());
+  ASSERT_EQ(patch.status(), 200u) << patch.response.body();
+  EXPECT_EQ(patch.response["Chihat-Durability"], "redis");
+  const std::string edited = json::parse(patch.response.body())["content_hash"];
+  EXPECT_TRUE(within(1000ms, [&] { return content_hash(a->port(), "tetrahedron") == edited; }));
+
+  ASSERT_EQ(write(a->port(), http::verb::delete_, "/v1/models/knight-1k").status(), 204u);
+  EXPECT_TRUE(within(1000ms, [&] { return http_request(b->port(), http::verb::get, "/v1/models/knight-1k").status() == 404; }));
+
+  // SIGKILL both, restart one: the shared catalog is Redis'.
+  a->kill9();
+  b->kill9();
+  auto c = replica("c");
+  EXPECT_EQ(content_hash(c->port(), "shared"), put_hash);
+  EXPECT_EQ(content_hash(c->port(), "tetrahedron"), edited);
+  EXPECT_EQ(http_request(c->port(), http::verb::get, "/v1/models/knight-1k").status(), 404u);
+}
+
+TEST_F(Replicas, TwoWritesOfOneIdAtOnceOneWinsTheOtherGets409) {
+  auto a = replica("a");
+  auto b = replica("b");
+  const std::string torus = read_file(reference("torus-32x16.off")), cube = read_file(reference("unit-cube.off"));
+  int conflicts = 0;
+  for (int round = 0; round < 5; ++round) {
+    const std::string target = "/v1/models/race-" + std::to_string(round);
+    auto fa = std::async(std::launch::async, [&] { return write(a->port(), http::verb::put, target, torus); });
+    auto fb = std::async(std::launch::async, [&] { return write(b->port(), http::verb::put, target, cube); });
+    const HttpResult ra = fa.get(), rb = fb.get();
+    const unsigned sa = ra.status(), sb = rb.status();
+    // One creates; the other is refused (409), or — when the first write reached it before it
+    // wrote — replaces it (200). Never two creations.
+    EXPECT_TRUE((sa == 201 && (sb == 409 || sb == 200)) || (sb == 201 && (sa == 409 || sa == 200)))
+        << sa << " " << sb << " " << ra.response.body() << rb.response.body();
+    if (sa == 409 || sb == 409) {
+      ++conflicts;
+      EXPECT_EQ((sa == 409 ? ra : rb).code(), "conflict");
+    }
+    // Both replicas end on the same content.
+    const std::string id = "race-" + std::to_string(round);
+    EXPECT_TRUE(within(1000ms, [&] {
+      const std::string h = content_hash(a->port(), id);
+      return !h.empty() && h == content_hash(b->port(), id);
+    }));
+  }
+  EXPECT_GT(conflicts, 0);
+}
+
+TEST_F(Replicas, RedisGoneStreamsGoOnWritesAnswer503AndTheReplicaRecovers) {
+  auto a = replica("a");
+  redis_.stop();
+  const HttpResult bands = http_request(a->port(), http::verb::get, "/v1/models/knight-1k/bands?from=0&to=6");
+  EXPECT_EQ(bands.status(), 200u) << bands.response.body();
+  const HttpResult put = write(a->port(), http::verb::put, "/v1/models/late", read_file(reference("unit-cube.off")));
+  EXPECT_EQ(put.status(), 503u);
+  EXPECT_EQ(put.code(), "store_unavailable");
+  EXPECT_EQ(metric(a->port(), "chihat_shared_store_up"), 0);
+  const HttpResult ready = http_request(a->port(), http::verb::get, "/readyz");
+  EXPECT_EQ(ready.status(), 200u);
+  EXPECT_EQ(json::parse(ready.response.body())["shared_store"], "unreachable");
+  EXPECT_NE(a->log().find("shared store unreachable"), std::string::npos);
+
+  ASSERT_TRUE(redis_.start());
+  auto recovered = within(5000ms, [&] {
+    return write(a->port(), http::verb::put, "/v1/models/late", read_file(reference("unit-cube.off"))).status() == 201;
+  });
+  EXPECT_TRUE(recovered);
+  EXPECT_EQ(metric(a->port(), "chihat_shared_store_up"), 1);
+  EXPECT_EQ(json::parse(http_request(a->port(), http::verb::get, "/readyz").response.body())["shared_store"], "up");
+}
+
+// A free TCP port on 127.0.0.1 for nginx (which cannot report a port 0 of its own).
+std::uint16_t free_port() {
+  net::io_context ioc;
+  tcp::acceptor acceptor(ioc, {net::ip::make_address("127.0.0.1"), 0});
+  return acceptor.local_endpoint().port();
+}
+
+// scripts/replicas: redis, two replicas and nginx on loopback. A stream, an upload and a band query
+// through nginx; the upload is on both replicas.
+TEST(ReplicasScript, StreamsAndWritesGoThroughNginxToBothReplicas) {
+  if (!RedisServer::available() || ::access("/usr/sbin/nginx", X_OK) != 0) {
+    GTEST_SKIP() << "redis-server or nginx is not installed (scripts/setup installs them)";
+  }
+  TempDir dir("chihat-replicas-script-");
+  fs::create_directories(dir / "models");
+  fs::copy_file(reference("knight-1k.ply"), dir / "models" / "knight-1k.ply");
+  const std::uint16_t port = free_port();
+  const fs::path build = fs::path(CHIHAT_SERVER_PATH).parent_path().parent_path();
+  chihat::test::ChildProcess script(chihat::test::command_line(
+      std::string(CHIHAT_SOURCE_DIR) + "/scripts/replicas",
+      {"--port", std::to_string(port), "--build", build.string(), "--models", (dir / "models").string(), "--token",
+       test::kWriteToken, "--", "--no-calibrate", "--precompute-bands", "-1", "--max-band", "12"}));
+  ASSERT_EQ(script.wait_listening(std::chrono::seconds(60)), port) << script.output();
+  std::vector<std::uint16_t> replicas;
+  std::istringstream lines(script.output());
+  for (std::string line; std::getline(lines, line);) {
+    if (auto at = line.find("http://127.0.0.1:"); line.starts_with("replica ") && at != std::string::npos) {
+      replicas.push_back(static_cast<std::uint16_t>(std::stoi(line.substr(at + 17))));
+    }
+  }
+  ASSERT_EQ(replicas.size(), 2u) << script.output();
+
+  WsClient client(port);
+  ASSERT_TRUE(client.open()) << client.handshake_error.message();
+  ASSERT_FALSE(client.send(stream_request(1, "knight-1k", 0, 12)));
+  int bands = 0;
+  for (;;) {
+    auto message = client.receive(30s);
+    ASSERT_TRUE(message) << client.last_error.message();
+    ASSERT_FALSE(message->has_error()) << message->error().message();
+    bands += message->has_band();
+    if (message->has_end_of_stream()) break;
+  }
+  EXPECT_EQ(bands, 13);
+  ASSERT_EQ(write(port, http::verb::put, "/v1/models/through-nginx", read_file(reference("unit-cube.off"))).status(),
+            201u);
+  for (std::uint16_t replica : replicas) {
+    EXPECT_TRUE(within(1000ms, [&] {
+      return http_request(replica, http::verb::get, "/v1/models/through-nginx").status() == 200;
+    })) << replica;
+  }
+  EXPECT_EQ(script.terminate(std::chrono::seconds(20)), 0);
+}
+
+}  // namespace
+}  // namespace chihat::server
