@@ -22,14 +22,10 @@ namespace {
 using namespace test::net_test_names;
 using chihat::test::TempDir;
 using json = nlohmann::json;
+using test::read_file;
+using test::reference;
+using test::write;
 namespace fs = std::filesystem;
-
-std::string read_file(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-fs::path reference(const std::string& name) { return chihat::test::data_dir() / "reference" / name; }
 
 // A --models directory holding the unit cube, the tetrahedron and the icosphere.
 fs::path make_models(const TempDir& dir) {
@@ -39,11 +35,6 @@ fs::path make_models(const TempDir& dir) {
     fs::copy_file(reference(name), models / name);
   }
   return models;
-}
-
-HttpResult write(std::uint16_t port, http::verb method, const std::string& target, std::string body = {}) {
-  return http_request(port, method, target, std::move(body),
-                      {{http::field::authorization, std::string("Bearer ") + test::kWriteToken}});
 }
 
 std::string content_hash(std::uint16_t port, const std::string& id) {

@@ -148,6 +148,17 @@ TEST(FillPlan, EngineChoiceFollowsThePlannersTest) {
   EXPECT_EQ(fill::choose_engine(bob.solid.mesh, bob.frame, 48, options, nominal), fill::FillEngine::kExact);
 }
 
+// The values of a JSON band answer (format=json, float64), band by band.
+std::vector<std::vector<std::complex<double>>> served_bands(const std::string& body) {
+  std::vector<std::vector<std::complex<double>>> served;
+  const auto json = nlohmann::json::parse(body);
+  for (const auto& band : json.at("bands")) {
+    served.emplace_back();
+    for (const auto& v : band.at("values")) served.back().emplace_back(v.at("re").get<double>(), v.at("im").get<double>());
+  }
+  return served;
+}
+
 // chihat-fill as a child process: its exit code and everything it printed (stderr merged).
 struct FillRun {
   int code = -1;
@@ -232,12 +243,7 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
                                          "/v1/models/spot-6k/bands?from=0&to=" + std::to_string(B) +
                                              "&encoding=float64&format=json");
   ASSERT_EQ(answer.status(), 200u) << answer.response.body();
-  const auto json = nlohmann::json::parse(answer.response.body());
-  std::vector<std::vector<std::complex<double>>> served;
-  for (const auto& band : json.at("bands")) {
-    served.emplace_back();
-    for (const auto& v : band.at("values")) served.back().emplace_back(v.at("re").get<double>(), v.at("im").get<double>());
-  }
+  const auto served = served_bands(answer.response.body());
   const double err = max_difference(served, exact_bands(m, B), m.solid.report.volume, m.frame.period());
   EXPECT_LE(err, 1e-12);
   const std::string metrics = test::http_request(port, test::http::verb::get, "/metrics").response.body();
@@ -275,12 +281,7 @@ TEST(FillMpi, RedisOutputIsServedByAReplicaWithoutComputing) {
                                          "/v1/models/knight-1k/bands?from=0&to=" + std::to_string(B) +
                                              "&encoding=float64&format=json");
   ASSERT_EQ(answer.status(), 200u) << answer.response.body();
-  const auto json = nlohmann::json::parse(answer.response.body());
-  std::vector<std::vector<std::complex<double>>> served;
-  for (const auto& band : json.at("bands")) {
-    served.emplace_back();
-    for (const auto& v : band.at("values")) served.back().emplace_back(v.at("re").get<double>(), v.at("im").get<double>());
-  }
+  const auto served = served_bands(answer.response.body());
   EXPECT_LE(max_difference(served, exact_bands(m, B), m.solid.report.volume, m.frame.period()), 1e-12);
   const std::string metrics = test::http_request(port, test::http::verb::get, "/metrics").response.body();
   EXPECT_EQ(test::metric(metrics, "chihat_cache_computed_coefficients_total").value_or(-1), 0) << metrics;
@@ -363,7 +364,7 @@ TEST(FillMpi, ClearErrorsAloneAndUnderMpirun) {
       {{repository_mesh("tests/data/bad", "open-box.off").string(), "--to", "4", "--cache-dir", cache}, 1,
        "open-box.off"},
       {{mesh, "--to", "9999", "--cache-dir", cache}, 2, "--to"},
-      {{mesh, "--to", "4"}, 2, "--cache-dir or -o"},
+      {{mesh, "--to", "4"}, 2, "--cache-dir, --redis or -o"},
       {{mesh, "--to", "4", "--cache-dir", (file / "cache").string()}, 1, "cannot create the cache directory"},
   };
   for (int ranks : {0, 2}) {
@@ -376,7 +377,7 @@ TEST(FillMpi, ClearErrorsAloneAndUnderMpirun) {
   const FillRun help = run_fill({"--help"}, 0);
   EXPECT_EQ(help.code, 0);
   EXPECT_NE(help.output.find("--cache-dir"), std::string::npos) << help.output;
-  EXPECT_NE(help.output.find("not available yet"), std::string::npos) << help.output;
+  EXPECT_NE(help.output.find("--redis"), std::string::npos) << help.output;
 }
 
 }  // namespace

@@ -6,12 +6,14 @@
 // redis-server runs on a unix socket in a temporary directory (tests/support/redis_server.hpp).
 #include <gtest/gtest.h>
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <map>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -33,18 +35,10 @@ using namespace test::net_test_names;
 using chihat::test::RedisServer;
 using chihat::test::TempDir;
 using json = nlohmann::json;
+using test::read_file;
+using test::reference;
+using test::write;
 namespace fs = std::filesystem;
-
-std::string read_file(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-fs::path reference(const std::string& name) { return chihat::test::data_dir() / "reference" / name; }
-
-HttpResult write(std::uint16_t port, http::verb method, const std::string& target, std::string body = {}) {
-  return http_request(port, method, target, std::move(body),
-                      {{http::field::authorization, std::string("Bearer ") + test::kWriteToken}});
-}
 
 double metric(std::uint16_t port, const std::string& name) {
   return chihat::test::metric(http_request(port, http::verb::get, "/metrics").response.body(), name).value_or(-1);
@@ -212,30 +206,43 @@ std::uint16_t free_port() {
   return acceptor.local_endpoint().port();
 }
 
+// scripts/replicas on knight-1k up to `max_band`: nginx's port (0 when it did not start) and
+// each replica's port and pid, from the lines it prints.
+struct ReplicaScript {
+  TempDir dir{"chihat-replicas-script-"};
+  std::uint16_t port = free_port();
+  std::map<std::uint16_t, pid_t> replicas;
+  chihat::test::ChildProcess script;
+
+  explicit ReplicaScript(int max_band) {
+    fs::create_directories(dir / "models");
+    fs::copy_file(reference("knight-1k.ply"), dir / "models" / "knight-1k.ply");
+    const fs::path build = fs::path(CHIHAT_SERVER_PATH).parent_path().parent_path();
+    script.start(chihat::test::command_line(
+        std::string(CHIHAT_SOURCE_DIR) + "/scripts/replicas",
+        {"--port", std::to_string(port), "--build", build.string(), "--models", (dir / "models").string(), "--token",
+         test::kWriteToken, "--", "--no-calibrate", "--precompute-bands", "-1", "--max-band",
+         std::to_string(max_band)}));
+    if (script.wait_listening(std::chrono::seconds(60)) != port) port = 0;
+    std::istringstream lines(script.output());
+    for (std::string line; std::getline(lines, line);) {
+      const auto at = line.find("http://127.0.0.1:"), pid = line.find("(pid ");
+      if (line.starts_with("replica ") && at != std::string::npos && pid != std::string::npos) {
+        replicas[static_cast<std::uint16_t>(std::stoi(line.substr(at + 17)))] = std::stoi(line.substr(pid + 5));
+      }
+    }
+  }
+  static bool available() { return RedisServer::available() && ::access("/usr/sbin/nginx", X_OK) == 0; }
+};
+
 // scripts/replicas: redis, two replicas and nginx on loopback. A stream, an upload and a band query
 // through nginx; the upload is on both replicas.
 TEST(ReplicasScript, StreamsAndWritesGoThroughNginxToBothReplicas) {
-  if (!RedisServer::available() || ::access("/usr/sbin/nginx", X_OK) != 0) {
-    GTEST_SKIP() << "redis-server or nginx is not installed (scripts/setup installs them)";
-  }
-  TempDir dir("chihat-replicas-script-");
-  fs::create_directories(dir / "models");
-  fs::copy_file(reference("knight-1k.ply"), dir / "models" / "knight-1k.ply");
-  const std::uint16_t port = free_port();
-  const fs::path build = fs::path(CHIHAT_SERVER_PATH).parent_path().parent_path();
-  chihat::test::ChildProcess script(chihat::test::command_line(
-      std::string(CHIHAT_SOURCE_DIR) + "/scripts/replicas",
-      {"--port", std::to_string(port), "--build", build.string(), "--models", (dir / "models").string(), "--token",
-       test::kWriteToken, "--", "--no-calibrate", "--precompute-bands", "-1", "--max-band", "12"}));
-  ASSERT_EQ(script.wait_listening(std::chrono::seconds(60)), port) << script.output();
-  std::vector<std::uint16_t> replicas;
-  std::istringstream lines(script.output());
-  for (std::string line; std::getline(lines, line);) {
-    if (auto at = line.find("http://127.0.0.1:"); line.starts_with("replica ") && at != std::string::npos) {
-      replicas.push_back(static_cast<std::uint16_t>(std::stoi(line.substr(at + 17))));
-    }
-  }
-  ASSERT_EQ(replicas.size(), 2u) << script.output();
+  if (!ReplicaScript::available()) GTEST_SKIP() << "redis-server or nginx is not installed (scripts/setup installs them)";
+  ReplicaScript run(12);
+  const std::uint16_t port = run.port;
+  ASSERT_NE(port, 0) << run.script.output();
+  ASSERT_EQ(run.replicas.size(), 2u) << run.script.output();
 
   WsClient client(port);
   ASSERT_TRUE(client.open()) << client.handshake_error.message();
@@ -251,13 +258,64 @@ TEST(ReplicasScript, StreamsAndWritesGoThroughNginxToBothReplicas) {
   EXPECT_EQ(bands, 13);
   ASSERT_EQ(write(port, http::verb::put, "/v1/models/through-nginx", read_file(reference("unit-cube.off"))).status(),
             201u);
-  for (std::uint16_t replica : replicas) {
+  for (const auto& [replica, pid] : run.replicas) {
     EXPECT_TRUE(within(1000ms, [&] {
       return http_request(replica, http::verb::get, "/v1/models/through-nginx").status() == 200;
     })) << replica;
   }
-  EXPECT_EQ(script.terminate(std::chrono::seconds(20)), 0);
+  EXPECT_EQ(run.script.terminate(std::chrono::seconds(20)), 0);
 }
+
+#ifdef CHIHAT_CLIENT_PATH
+// The bytes of the one file in `dir` ("" when there is not exactly one).
+std::string only_file(const fs::path& dir) {
+  std::vector<fs::path> files;
+  if (fs::exists(dir)) {
+    for (const auto& e : fs::directory_iterator(dir)) files.push_back(e.path());
+  }
+  return files.size() == 1 ? read_file(files[0]) : "";
+}
+
+// A replica SIGKILLed mid-stream: chihat-client --reconnect through nginx resumes on the other one,
+// and the level it reconstructs from bands 0..28 is byte for byte the one of a stream that was
+// never interrupted (every band equal).
+TEST(ReplicasScript, AReplicaKilledMidStreamTheClientResumesOnTheOther) {
+  if (!ReplicaScript::available()) GTEST_SKIP() << "redis-server or nginx is not installed (scripts/setup installs them)";
+  ReplicaScript run(28);
+  const std::uint16_t port = run.port;
+  ASSERT_NE(port, 0) << run.script.output();
+  ASSERT_EQ(run.replicas.size(), 2u) << run.script.output();
+  const TempDir& dir = run.dir;
+  const auto& replicas = run.replicas;
+  const std::string url = "ws://127.0.0.1:" + std::to_string(port);
+  auto client = [&](const fs::path& out, std::vector<std::string> extra) {
+    std::vector<std::string> args = {url, "knight-1k", "--bands", "0:28", "--levels", "28", "--out", out.string(),
+                                     "--json", "--encoding", "float64"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return std::make_unique<chihat::test::ChildProcess>(chihat::test::command_line(CHIHAT_CLIENT_PATH, args));
+  };
+  auto whole = client(dir / "whole", {});
+  ASSERT_EQ(whole->collect_until_exit(std::chrono::seconds(60)), 0) << whole->output();
+  const std::string expected = only_file(dir / "whole");
+  ASSERT_FALSE(expected.empty());
+
+  // ~0.5 MB of float64 payload at 150 kB/s: the stream runs for seconds, the kill lands inside it.
+  auto resumed = client(dir / "resumed", {"--rate", "150000", "--reconnect", "3"});
+  pid_t serving = 0;
+  ASSERT_TRUE(within(10000ms, [&] {
+    for (const auto& [p, pid] : replicas) {
+      if (metric(p, "chihat_streams_open") == 1) serving = pid;
+    }
+    return serving != 0;
+  }));
+  std::this_thread::sleep_for(1s);
+  ASSERT_EQ(::kill(serving, SIGKILL), 0);
+  ASSERT_EQ(resumed->collect_until_exit(std::chrono::seconds(60)), 0) << resumed->output();
+  EXPECT_NE(resumed->output().find("\"reconnects\":1"), std::string::npos) << resumed->output();
+  EXPECT_EQ(only_file(dir / "resumed"), expected);
+  run.script.terminate(std::chrono::seconds(20));
+}
+#endif
 
 }  // namespace
 }  // namespace chihat::server
