@@ -24,17 +24,25 @@ target_compile_definitions(chihat_server_tests PRIVATE
 add_dependencies(chihat_server_tests chihat-server)
 gtest_discover_tests(chihat_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
 
+# chihat_server_process_tests(NAME SOURCES...): a test executable driving chihat-server child
+# processes (CHIHAT_SERVER_PATH), with the test data and the shared test support.
+function(chihat_server_process_tests name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json GTest::gtest
+                                        GTest::gtest_main chihat::test_support chihat::warnings)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_definitions(${name} PRIVATE
+    CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
+  add_dependencies(${name} chihat-server)
+endfunction()
+
 # chihat_fault_tests: SIGKILL/restart cycles and a full disk against chihat-server child processes
-# (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs.
-add_executable(chihat_fault_tests fault_test.cpp durability_test.cpp)
-target_link_libraries(chihat_fault_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main
-                                                 chihat::test_support chihat::warnings)
-target_include_directories(chihat_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-target_compile_definitions(chihat_fault_tests PRIVATE
-  CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-  CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
-  CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
-add_dependencies(chihat_fault_tests chihat-server)
+# (docs/RELIABILITY.md, "Faults"); CHIHAT_FAULT_KILLS=N for longer runs. Durability.*: writes
+# answered then SIGKILL and restart (--data-dir).
+chihat_server_process_tests(chihat_fault_tests fault_test.cpp durability_test.cpp)
 # One label, server-fault: ctest -L takes a regex, so -L server and -L fault both select these
 # (a list "server;fault" is split by gtest_discover_tests's PROPERTIES and labelled nothing).
 gtest_discover_tests(chihat_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS server-fault)
@@ -77,16 +85,7 @@ endif()
 # (--redis; docs/scaling.md). Built when hiredis is found; the tests skip when redis-server is
 # not installed.
 if(TARGET chihat_server_store)
-  add_executable(chihat_replica_tests replica_test.cpp)
-  target_link_libraries(chihat_replica_tests PRIVATE chihat::server_core chihat::proto nlohmann_json::nlohmann_json
-                                                     GTest::gtest GTest::gtest_main chihat::test_support chihat::warnings)
-  target_include_directories(chihat_replica_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-  target_compile_definitions(chihat_replica_tests PRIVATE
-    CHIHAT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    CHIHAT_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-    CHIHAT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
-    CHIHAT_SERVER_PATH="$<TARGET_FILE:chihat-server>")
-  add_dependencies(chihat_replica_tests chihat-server)
+  chihat_server_process_tests(chihat_replica_tests replica_test.cpp)
   if(TARGET chihat-client)
     target_compile_definitions(chihat_replica_tests PRIVATE CHIHAT_CLIENT_PATH="$<TARGET_FILE:chihat-client>")
     add_dependencies(chihat_replica_tests chihat-client)

@@ -178,7 +178,25 @@ TEST_F(Replicas, TwoWritesOfOneIdAtOnceOneWinsTheOtherGets409) {
 
 TEST_F(Replicas, RedisGoneStreamsGoOnWritesAnswer503AndTheReplicaRecovers) {
   auto a = replica("a");
+  // A stream open while Redis goes away, and one opened after: both end with every band.
+  WsClient before(a->port());
+  ASSERT_TRUE(before.open());
+  ASSERT_FALSE(before.send(stream_request(1, "knight-1k", 0, 12)));
   redis_.stop();
+  WsClient after(a->port());
+  ASSERT_TRUE(after.open());
+  ASSERT_FALSE(after.send(stream_request(2, "tetrahedron", 0, 12)));
+  for (WsClient* client : {&before, &after}) {
+    int bands = 0;
+    for (;;) {
+      auto message = client->receive(30s);
+      ASSERT_TRUE(message) << client->last_error.message();
+      ASSERT_FALSE(message->has_error()) << message->error().message();
+      bands += message->has_band();
+      if (message->has_end_of_stream()) break;
+    }
+    EXPECT_EQ(bands, 13);
+  }
   const HttpResult bands = http_request(a->port(), http::verb::get, "/v1/models/knight-1k/bands?from=0&to=6");
   EXPECT_EQ(bands.status(), 200u) << bands.response.body();
   const HttpResult put = write(a->port(), http::verb::put, "/v1/models/late", read_file(reference("unit-cube.off")));
