@@ -21,6 +21,9 @@
 #include <nlohmann/json.hpp>
 
 #include "chihat/bands/bands.hpp"
+#include "chihat/mesh/mesh_check.hpp"
+#include "chihat/store/coefficient_cache.hpp"
+#include "chihat/store/whole_model.hpp"
 #include "net_test_client.hpp"
 #include "server_child.hpp"
 #include "support/metrics_text.hpp"
@@ -115,6 +118,31 @@ TEST_F(Replicas, TwoColdReplicasComputeEachBandOnce) {
   const double computed = metric(a->port(), "chihat_cache_computed_coefficients_total") +
                           metric(b->port(), "chihat_cache_computed_coefficients_total");
   EXPECT_EQ(computed, static_cast<double>(cumulative_size(12)));
+}
+
+TEST_F(Replicas, ALeaseLeftByADeadReplicaDelaysTheBandByAtMostItsExpiry) {
+  // A lease on knight-1k's band 5 that no live replica holds (its holder died): the replica waits
+  // for it to expire (1.5 s), then computes the band itself.
+  auto solid = load_solid(reference("knight-1k.ply"));
+  ASSERT_TRUE(solid.ok());
+  auto source = whole_model_source(std::move(*solid));
+  ASSERT_TRUE(source.ok());
+  const std::string lease = "chihat:v1:lease:" + model_key(*source).digest() + "-5.chb";
+  auto a = replica("a");
+  const auto start = Clock::now();
+  chihat::test::ChildProcess cli(chihat::test::command_line(
+      "/usr/bin/redis-cli", {"-s", redis_.socket().string(), "SET", lease, "a-replica-that-died", "PX", "1500"}));
+  ASSERT_EQ(cli.wait(), 0);
+  const HttpResult band = http_request(a->port(), http::verb::get, "/v1/models/knight-1k/bands?from=5&to=5");
+  const double waited = std::chrono::duration<double>(Clock::now() - start).count();
+  ASSERT_EQ(band.status(), 200u) << band.response.body();
+  std::printf("band 5 after %.2f s behind a dead replica's 1.5 s lease\n", waited);
+  EXPECT_GT(waited, 1.2);
+  // Expiry, then the next poll (at most 100 ms) takes the lease; the rest is slack for a loaded
+  // or sanitized build. Without expiry it would wait for ever.
+  EXPECT_LT(waited, 1.5 + 2.5);
+  EXPECT_EQ(metric(a->port(), "chihat_cache_shared_lease_waits_total"), 1);
+  EXPECT_EQ(metric(a->port(), "chihat_cache_computed_coefficients_total"), static_cast<double>(band_size(5)));
 }
 
 TEST_F(Replicas, CatalogChangesReachTheOtherReplicaWithinASecondAndSurviveSigkill) {
