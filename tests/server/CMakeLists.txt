@@ -86,6 +86,7 @@ endif()
 # not installed.
 if(TARGET chihat_server_store)
   chihat_server_process_tests(chihat_replica_tests replica_test.cpp)
+  target_link_libraries(chihat_replica_tests PRIVATE chihat::server_store)
   if(TARGET chihat-client)
     target_compile_definitions(chihat_replica_tests PRIVATE CHIHAT_CLIENT_PATH="$<TARGET_FILE:chihat-client>")
     add_dependencies(chihat_replica_tests chihat-client)

@@ -159,6 +159,19 @@ TEST(Durability, DamagedCatalogFilesAreReportedAndSkipped) {
             201u);
 }
 
+TEST(Durability, AnUnusableDataDirectoryStopsTheServerAtStart) {
+  // Writes that could not be kept must not be accepted: exit 2 naming the directory.
+  TempDir dir("chihat-durability-");
+  std::ofstream(dir / "file") << "x";
+  chihat::test::SpawnOptions merged;
+  merged.stderr_on_stdout = true;
+  const std::string data = (dir / "file" / "data").string();
+  chihat::test::ChildProcess server(chihat::test::command_line(CHIHAT_SERVER_PATH, {"--data-dir", data}), merged);
+  EXPECT_EQ(server.collect_until_exit(std::chrono::seconds(20)), 2);
+  EXPECT_NE(server.output().find("--data-dir: " + data + ": cannot create the data directory"), std::string::npos)
+      << server.output();
+}
+
 TEST(Durability, WithoutADataDirectoryWritesSayTheyAreMemoryOnly) {
   TempDir dir("chihat-durability-");
   const fs::path models = make_models(dir);

@@ -26,6 +26,7 @@
 #include "chihat/store/whole_model.hpp"
 #include "net_test_client.hpp"
 #include "server_child.hpp"
+#include "store/redis_client.hpp"
 #include "support/metrics_text.hpp"
 #include "support/redis_server.hpp"
 #include "support/temp_dir.hpp"
@@ -61,6 +62,36 @@ std::optional<std::chrono::milliseconds> within(std::chrono::milliseconds limit,
     std::this_thread::sleep_for(20ms);
   }
   return std::nullopt;
+}
+
+TEST(RedisUrl, BothFormsParseAndAnythingElseIsRefusedNamingWhy) {
+  auto tcp = parse_redis_url("redis://cache.internal:6380/3");
+  ASSERT_TRUE(tcp.ok()) << tcp.error().message;
+  EXPECT_EQ(tcp->host, "cache.internal");
+  EXPECT_EQ(tcp->port, 6380);
+  EXPECT_EQ(tcp->db, 3);
+  auto unix_socket = parse_redis_url("unix:///run/redis/redis.sock?db=2");
+  ASSERT_TRUE(unix_socket.ok()) << unix_socket.error().message;
+  EXPECT_EQ(unix_socket->socket_path, "/run/redis/redis.sock");
+  EXPECT_EQ(unix_socket->db, 2);
+  const std::pair<const char*, const char*> bad[] = {
+      {"http://host:6379", "unknown scheme"},      {"redis://host", "missing :PORT"},
+      {"redis://:6379", "missing HOST"},           {"redis://host:0", "port must be 1..65535"},
+      {"redis://host:6379/16", "database must be 0..15"}, {"redis://ho st:6379", "HOST must be"},
+      {"unix://relative.sock", "must be absolute"}, {"unix:///r.sock?database=1", "db=0..15"},
+  };
+  for (const auto& [url, why] : bad) {
+    auto r = parse_redis_url(url);
+    ASSERT_FALSE(r.ok()) << url;
+    EXPECT_NE(r.error().message.find(why), std::string::npos) << url << ": " << r.error().message;
+  }
+  // chihat-server refuses a bad URL as a usage error (exit 2) before doing anything.
+  chihat::test::SpawnOptions merged;
+  merged.stderr_on_stdout = true;
+  chihat::test::ChildProcess server(chihat::test::command_line(CHIHAT_SERVER_PATH, {"--redis", "redis://host"}), merged);
+  EXPECT_EQ(server.collect_until_exit(std::chrono::seconds(20)), 2);
+  EXPECT_NE(server.output().find("--redis: redis URL 'redis://host': missing :PORT"), std::string::npos)
+      << server.output();
 }
 
 class Replicas : public ::testing::Test {
