@@ -68,7 +68,9 @@ Service::Service(ServiceOptions options, LogSink log)
       streams_(options_.limits.max_streams, options_.limits.max_streams_per_address),
       connections_(options_.limits.max_connections, options_.limits.max_connections_per_address),
       cache_(std::make_unique<CoefficientCache>(cache_options(options_.cache))),
-      pool_(resolve_workers(options_.workers)) {}
+      pool_(resolve_workers(options_.workers)) {
+  catalog_.set_backend(options_.catalog_backend.get());
+}
 
 Service::~Service() {
   pool_.stop();
@@ -308,6 +310,7 @@ MetricsSnapshot Service::snapshot() const {
   s.planner = cache_->planner().stats();
   s.compute_workers = pool_.workers();
   s.ready = ready();
+  if (options_.shared_store_status) s.shared_store = options_.shared_store_status();
   s.uptime_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
   return s;
 }
