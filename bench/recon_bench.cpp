@@ -1,9 +1,15 @@
 // recon_bench: levels of detail, timed and measured.
 //
-//   recon_bench [--mesh FILE] [--bands 8,16,32,64] [--repeat R]
+//   recon_bench [--mesh FILE] [--bands 8,16,32,64] [--repeat R] [--bands-file CACHE.chb]
 //       Reconstruction time per level (window + placement, FFT, isosurface, separately) on a real
-//       mesh. Baseline, measured in the same run: computing those bands with ExactFrameEngine,
-//       the cost a level of detail needs before any reconstruction.
+//       mesh, one thread: the reference transform (a full n³ c2r, planned per call) and the
+//       pruned one (cached plans) alternately in the same run, the largest vertex difference
+//       between their levels, then the simplification and the normals. When the bands are
+//       computed (not read from CACHE), their ExactFrameEngine time is the last column.
+//   recon_bench --simplify [--mesh FILE]... [--bands 16,32,48] [--errors 0.1,0.25,0.5] [--bands-file DIR]
+//       The simplification's error target (docs/reconstruction.md, "Simplification"): per mesh,
+//       band and target, triangles and the distances to the original against the unsimplified
+//       level's.
 //   recon_bench --quality [--mesh FILE]... [--bands 8,16,32,48]
 //       The window comparison of docs/reconstruction.md: band x window -> Hausdorff, Chamfer
 //       (relative to the bounding-box diagonal), volume and area error against the original;
@@ -20,6 +26,7 @@
 #include <vector>
 
 #include "bench_cli.hpp"
+#include "chihat/bands/band_file.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/mesh/mesh_distance.hpp"
@@ -32,48 +39,173 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
-int timing(const std::string& path, const std::vector<int>& levels, int repeat) {
+// Bands 0..top of a mesh: read from `cache` when it holds enough of them, else computed
+// (ExactFrameEngine, all threads) and written there. `seconds_per_band` gets each band's time
+// when computed (empty when read).
+Result<ModelBands> bands_for(const TriangleMesh& mesh, int top, const std::string& cache,
+                             std::vector<double>* seconds_per_band) {
+  if (!cache.empty() && std::filesystem::exists(cache)) {
+    auto loaded = load_bands(cache);
+    if (loaded && loaded->max_band() >= top) return loaded;
+  }
+  auto frame = ModelFrame::around(bounding_box(mesh));
+  if (!frame) return frame.error();
+  auto bands = compute_bands(mesh, *frame, top, {}, [&](int, std::size_t, double s) {
+    if (seconds_per_band) seconds_per_band->push_back(s);
+  });
+  if (bands && !cache.empty()) {
+    if (auto saved = save_bands(*bands, cache, BandEncoding::kFloat64); !saved) return saved.error();
+  }
+  return bands;
+}
+
+// Where a mesh's bands 0..top are kept between runs: DIR/STEM-TOP.chb (none without a DIR).
+std::string band_cache(const std::string& dir, const std::string& path, int top) {
+  if (dir.empty()) return {};
+  return dir + "/" + std::filesystem::path(path).stem().string() + "-" + std::to_string(top) + ".chb";
+}
+
+struct Timed {
+  double window = 1e30, fft = 1e30, iso = 1e30;
+  double total() const { return window + fft + iso; }
+};
+
+// Per level: the reference transform (one full n³ c2r per call) and the pruned one with cached
+// plans, run alternately (best of R each, so the machine's load hits both alike); the geometry
+// of the two must agree; then simplification and normals on the pruned level.
+int timing(const std::string& path, const std::vector<int>& levels, int repeat, const std::string& cache) {
   auto solid = load_solid(path);
   if (!solid) {
     std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
     return 1;
   }
-  auto frame = ModelFrame::around(bounding_box(solid->mesh));
   const int top = *std::max_element(levels.begin(), levels.end());
   std::vector<double> band_seconds;
   const Clock::time_point start = Clock::now();
-  auto bands = compute_bands(solid->mesh, *frame, top, {},
-                             [&](int, std::size_t, double s) { band_seconds.push_back(s); });
+  auto bands = bands_for(solid->mesh, top, cache, &band_seconds);
   if (!bands) {
     std::fprintf(stderr, "recon_bench: %s\n", bands.error().message.c_str());
     return 1;
   }
-  std::printf("mesh %s: %zu triangles; bands 0..%d computed in %.2f s (ExactFrameEngine, all threads)\n\n",
-              path.c_str(), solid->mesh.triangles.size(), top, seconds_since(start));
-  std::printf("| band | coefficients | grid | window+place (s) | FFT (s) | isosurface (s) | total (s) | triangles | "
-              "bands 0..b exact (s) |\n|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("mesh %s: %zu triangles; bands 0..%d %s in %.2f s\n\n", path.c_str(), solid->mesh.triangles.size(), top,
+              band_seconds.empty() ? "read" : "computed (ExactFrameEngine, all threads)", seconds_since(start));
+  std::printf("One thread; best of %d, the two transforms alternating. Times in ms.\n\n", repeat);
+  std::printf("| band | grid | full c2r: window / FFT / isosurface / total | pruned: window / FFT / isosurface / total "
+              "| speed-up | max vertex difference (spacings) | triangles | simplified (ms) | triangles after | "
+              "normals (ms) |%s\n|---|---|---|---|---|---|---|---|---|---|%s\n",
+              band_seconds.empty() ? "" : " bands 0..b exact (s) |", band_seconds.empty() ? "" : "---|");
   for (const int b : levels) {
-    double best_w = 1e30, best_f = 1e30, best_i = 1e30;
-    std::size_t triangles = 0;
-    int grid = 0;
+    Timed full, pruned;
+    Result<Reconstruction> last_full = make_error(ErrorCode::kInternal, "not run");
+    Result<Reconstruction> last_pruned = make_error(ErrorCode::kInternal, "not run");
+    for (int r = 0; r < repeat; ++r) {
+      for (const FieldTransform transform : {FieldTransform::kFull, FieldTransform::kPruned}) {
+        ReconstructOptions o;
+        o.band = b;
+        o.transform = transform;
+        o.normals = false;
+        auto rec = reconstruct(*bands, o);
+        if (!rec) {
+          std::fprintf(stderr, "recon_bench: %s\n", rec.error().message.c_str());
+          return 1;
+        }
+        Timed& t = transform == FieldTransform::kFull ? full : pruned;
+        t.window = std::min(t.window, rec->timings.window_seconds);
+        t.fft = std::min(t.fft, rec->timings.fft_seconds);
+        t.iso = std::min(t.iso, rec->isosurface.seconds);
+        (transform == FieldTransform::kFull ? last_full : last_pruned) = std::move(rec);
+      }
+    }
+    // Same geometry: same triangles, vertices equal to rounding.
+    double worst = 0;
+    const TriangleMesh& a = last_full->mesh;
+    const TriangleMesh& p = last_pruned->mesh;
+    const bool same_topology = a.triangles == p.triangles && a.vertices.size() == p.vertices.size();
+    if (same_topology) {
+      for (std::size_t v = 0; v < a.vertices.size(); ++v) worst = std::max(worst, norm(a.vertices[v] - p.vertices[v]));
+    }
+    const double spacing = bands->frame.period() / last_pruned->timings.grid;
+    double simplify_best = 1e30, normals_best = 1e30;
+    std::size_t simplified_triangles = 0;
     for (int r = 0; r < repeat; ++r) {
       ReconstructOptions o;
       o.band = b;
+      o.simplify = SimplifyOptions{};
       auto rec = reconstruct(*bands, o);
       if (!rec) {
         std::fprintf(stderr, "recon_bench: %s\n", rec.error().message.c_str());
         return 1;
       }
-      best_w = std::min(best_w, rec->timings.window_seconds);
-      best_f = std::min(best_f, rec->timings.fft_seconds);
-      best_i = std::min(best_i, rec->isosurface.seconds);
-      triangles = rec->mesh.triangles.size();
-      grid = rec->timings.grid;
+      simplify_best = std::min(simplify_best, rec->simplify->seconds);
+      normals_best = std::min(normals_best, rec->normal_seconds);
+      simplified_triangles = rec->mesh.triangles.size();
     }
-    double exact = 0;
-    for (int i = 0; i <= b; ++i) exact += band_seconds[static_cast<std::size_t>(i)];
-    std::printf("| %d | %zu | %d³ | %.4f | %.4f | %.4f | %.4f | %zu | %.2f |\n", b, cumulative_size(b), grid, best_w,
-                best_f, best_i, best_w + best_f + best_i, triangles, exact);
+    char exact[32] = "";
+    if (!band_seconds.empty()) {
+      double sum = 0;
+      for (int i = 0; i <= b; ++i) sum += band_seconds[static_cast<std::size_t>(i)];
+      std::snprintf(exact, sizeof exact, " %.2f |", sum);
+    }
+    char difference[32];
+    if (same_topology) {
+      std::snprintf(difference, sizeof difference, "%.1e", worst / spacing);
+    } else {
+      std::snprintf(difference, sizeof difference, "DIFFERENT MESH");
+    }
+    std::printf("| %d | %d³ | %.1f / %.1f / %.1f / **%.1f** | %.1f / %.1f / %.1f / **%.1f** | %.2f× | %s | %zu | %.1f | %zu | "
+                "%.1f |%s\n",
+                b, last_pruned->timings.grid, 1e3 * full.window, 1e3 * full.fft, 1e3 * full.iso, 1e3 * full.total(),
+                1e3 * pruned.window, 1e3 * pruned.fft, 1e3 * pruned.iso, 1e3 * pruned.total(),
+                full.total() / pruned.total(), difference, p.triangles.size(), 1e3 * simplify_best,
+                simplified_triangles, 1e3 * normals_best, exact);
+    std::fflush(stdout);
+  }
+  return 0;
+}
+
+// The simplification's error target by measurement: per mesh and band, the unsimplified
+// level's Hausdorff and mean (Chamfer) distance to the original, then for each target (in grid
+// spacings) the triangles left, both distances and their ratios to the unsimplified ones,
+// whether the result passed the solid check at the first attempt, and its time.
+int simplification(const std::vector<std::string>& paths, const std::vector<int>& levels,
+                   const std::vector<double>& errors, const std::string& cache_dir) {
+  const int top = *std::max_element(levels.begin(), levels.end());
+  std::printf("| mesh | band | error target (h) | triangles | Hausdorff | mean distance | H / H₀ | mean / mean₀ | "
+              "attempts | simplify (ms) | isosurface (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const auto& path : paths) {
+    auto solid = load_solid(path);
+    if (!solid) {
+      std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
+      return 1;
+    }
+    const std::string name = std::filesystem::path(path).stem().string();
+    auto bands = bands_for(solid->mesh, top, band_cache(cache_dir, path, top), nullptr);
+    if (!bands) return 1;
+    for (const int b : levels) {
+      ReconstructOptions o;
+      o.band = b;
+      o.normals = false;
+      auto plain = reconstruct(*bands, o);
+      if (!plain) return 1;
+      auto c0 = compare_meshes(plain->mesh, solid->mesh, {.seed = 1});
+      if (!c0) return 1;
+      std::printf("| %s | %d | none | %zu | %.5f | %.6f | 1 | 1 | | | %.1f |\n", name.c_str(), b,
+                  plain->mesh.triangles.size(), c0->hausdorff_relative, c0->chamfer_relative,
+                  1e3 * plain->isosurface.seconds);
+      for (const double e : errors) {
+        o.simplify = SimplifyOptions{.error = e};
+        auto r = reconstruct(*bands, o);
+        if (!r) return 1;
+        auto c = compare_meshes(r->mesh, solid->mesh, {.seed = 1});
+        if (!c) return 1;
+        std::printf("| %s | %d | %g | %zu | %.5f | %.6f | %.3f | %.3f | %d%s | %.1f | %.1f |\n", name.c_str(), b, e,
+                    r->mesh.triangles.size(), c->hausdorff_relative, c->chamfer_relative,
+                    c->hausdorff_relative / c0->hausdorff_relative, c->chamfer_relative / c0->chamfer_relative,
+                    r->simplify->attempts, r->simplify->unsimplified ? " (unsimplified)" : "",
+                    1e3 * r->simplify->seconds, 1e3 * r->isosurface.seconds);
+      }
+      std::fflush(stdout);
+    }
   }
   return 0;
 }
@@ -102,7 +234,8 @@ Result<Reconstruction> reconstruct_with(const ModelBands& bands, int b, const Va
   return reconstruct(bands, o);
 }
 
-int quality(const std::vector<std::string>& paths, const std::vector<int>& levels, int scan_to) {
+int quality(const std::vector<std::string>& paths, const std::vector<int>& levels, int scan_to,
+            const std::string& cache_dir) {
   const int top = std::max(*std::max_element(levels.begin(), levels.end()), scan_to);
   std::string summary =
       "| mesh | window | bands 4..SCAN with a wrong component count | mean Chamfer, bands 8..SCAN | max Hausdorff, bands 8..SCAN |\n"
@@ -115,9 +248,8 @@ int quality(const std::vector<std::string>& paths, const std::vector<int>& level
       return 1;
     }
     const std::string name = std::filesystem::path(path).filename().string();
-    auto frame = ModelFrame::around(bounding_box(solid->mesh));
     const Clock::time_point start = Clock::now();
-    auto bands = compute_bands(solid->mesh, *frame, top);
+    auto bands = bands_for(solid->mesh, top, band_cache(cache_dir, path, top), nullptr);
     if (!bands) return 1;
     std::printf("\n%s (%zu triangles, %zu components; bands 0..%d in %.1f s)\n\n", name.c_str(),
                 solid->mesh.triangles.size(), solid->report.components, top, seconds_since(start));
@@ -221,17 +353,28 @@ int main(int argc, char** argv) {
   const std::string source = CHIHAT_SOURCE_DIR;
   std::vector<std::string> meshes;
   std::vector<int> levels;  // --bands; empty: the mode's default
-  bool quality_mode = false;
+  bool quality_mode = false, simplify_mode = false;
+  std::vector<double> errors{0.1, 0.2, 0.25, 0.35, 0.5};
   int repeat = 3;
   CLI::App app{"recon_bench: reconstruction time per level, or its quality (--quality)"};
   app.add_flag("--quality", quality_mode, "Quality tables instead of timings");
+  app.add_flag("--simplify", simplify_mode, "Simplification: distances per error target instead of timings");
+  app.add_option("--errors", errors, "--simplify: error targets in grid spacings")->delimiter(',');
   app.add_option("--mesh", meshes, "A mesh (repeatable)")
       ->expected(1)
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   app.add_option("--bands", levels, "Comma-separated levels (default 8,16,32,64; --quality 8,16,32,48)")->delimiter(',');
   app.add_option("--repeat", repeat, "Timed runs per level (at least 1)")->capture_default_str();
+  std::string cache;
+  app.add_option("--bands-file", cache,
+                 "Timings: read the mesh's bands from this band file, or compute them and write it there");
   if (const auto status = chihat::bench::parse_command_line(app, argc, argv)) return *status;
   repeat = std::max(1, repeat);
+  if (simplify_mode) {
+    if (meshes.empty()) meshes.push_back(source + "/tests/data/reference/spot-6k.ply");
+    // --bands-file names a directory of band files here (one per mesh, written when missing).
+    return simplification(meshes, levels.empty() ? std::vector<int>{16, 32, 48} : levels, errors, cache);
+  }
   if (quality_mode) {
     if (meshes.empty()) {
       for (const char* name : {"icosphere2.off", "torus-32x16.off", "polycube-t.off", "knight-1k.ply",
@@ -239,11 +382,12 @@ int main(int argc, char** argv) {
         meshes.push_back(source + "/tests/data/reference/" + name);
       }
     }
-    if (const int rc = quality(meshes, levels.empty() ? std::vector<int>{8, 16, 32, 48} : levels, 32); rc != 0) {
+    // --bands-file names a directory of band files here too.
+    if (const int rc = quality(meshes, levels.empty() ? std::vector<int>{8, 16, 32, 48} : levels, 32, cache); rc != 0) {
       return rc;
     }
     return pinsky(source + "/tests/data/reference/icosphere2.off", 64);
   }
   if (meshes.empty()) meshes.push_back(source + "/tests/data/reference/knight-1k.ply");
-  return timing(meshes.front(), levels.empty() ? std::vector<int>{8, 16, 32, 64} : levels, repeat);
+  return timing(meshes.front(), levels.empty() ? std::vector<int>{8, 16, 32, 64} : levels, repeat, cache);
 }

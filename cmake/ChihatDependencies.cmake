@@ -17,3 +17,6 @@ endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_library(FFTW3_THREADS_LIBRARY NAMES fftw3_threads HINTS ${FFTW3_LIBRARY_DIRS} REQUIRED)
+# meshoptimizer (libmeshoptimizer-dev, its CMake config): simplification of levels of detail
+# (common/recon/include/chihat/recon/simplify.hpp).
+find_package(meshoptimizer CONFIG REQUIRED)

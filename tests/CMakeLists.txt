@@ -24,6 +24,7 @@ add_executable(chihat_tests
   common/store/mesh_edit_test.cpp
   common/store/selection_surface_test.cpp
   common/recon/reconstruction_test.cpp
+  common/recon/lod_test.cpp
   common/mesh/mesh_distance_test.cpp
   common/bands/band_file_test.cpp
   common/recon/transfer_test.cpp

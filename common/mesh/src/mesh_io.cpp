@@ -134,9 +134,21 @@ Result<std::string> encode_mesh(const TriangleMesh& mesh, MeshFormat format, boo
 }
 
 Result<bool> write_mesh(const TriangleMesh& mesh, const std::filesystem::path& path, bool as_float) {
+  return write_mesh(mesh, {}, path, as_float);
+}
+
+Result<bool> write_mesh(const TriangleMesh& mesh, std::span<const Vec3> normals, const std::filesystem::path& path,
+                        bool as_float) {
+  if (!normals.empty() && normals.size() != mesh.vertices.size()) {
+    return make_error(ErrorCode::kInvalidArgument, path.string() + ": " + std::to_string(normals.size()) +
+                                                       " normals for " + std::to_string(mesh.vertices.size()) +
+                                                       " vertices");
+  }
   const MeshFormat format = format_from_extension(path);
-  if (format == MeshFormat::kPly) return write_file_atomically(path, mesh_io_detail::ply_bytes(mesh, as_float));
-  if (format == MeshFormat::kObj) return write_file_atomically(path, mesh_io_detail::obj_bytes(mesh));
+  if (format == MeshFormat::kPly) {
+    return write_file_atomically(path, mesh_io_detail::ply_bytes(mesh, as_float, normals));
+  }
+  if (format == MeshFormat::kObj) return write_file_atomically(path, mesh_io_detail::obj_bytes(mesh, normals));
   return make_error(ErrorCode::kInvalidArgument,
                     path.string() + ": unsupported output format (use .ply or .obj)");
 }

@@ -133,20 +133,53 @@ TriangleMesh extract_isosurface(const SampledField& field, double iso, Isosurfac
                  static_cast<std::size_t>(direction - 1)];
   };
 
+  // Inside flags (value > iso, the outer layer never) of planes z and z+1, and per row the
+  // 4-bit column code of each x: bit 0 (y, z), 1 (y+1, z), 2 (y, z+1), 3 (y+1, z+1). A cube's
+  // corner mask interleaves the codes of its two columns, so cubes all inside or all outside —
+  // nearly all of them — are skipped without reading a sample.
+  std::vector<std::uint8_t> inside(2 * nu * nu);
+  auto fill_plane = [&](int z) {
+    std::uint8_t* row = inside.data() + static_cast<std::size_t>(z & 1) * nu * nu;
+    const double* in = field.data() + static_cast<std::size_t>(z) * nu * nu;
+    for (std::size_t i = 0; i < nu * nu; ++i) row[i] = in[i] > iso;
+    if (z == 0 || z == n - 1) {
+      std::fill(row, row + nu * nu, std::uint8_t{0});
+      return;
+    }
+    for (std::size_t y = 0; y < nu; ++y) row[y * nu] = row[y * nu + nu - 1] = 0;
+    std::fill(row, row + nu, std::uint8_t{0});
+    std::fill(row + (nu - 1) * nu, row + nu * nu, std::uint8_t{0});
+  };
+  // Bits 0..3 of a column code spread to the cube's corners 0, 2, 4, 6 (x + 0).
+  static constexpr std::array<std::uint8_t, 16> kSpread = [] {
+    std::array<std::uint8_t, 16> t{};
+    for (int c = 0; c < 16; ++c) {
+      t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>((c & 1) | ((c & 2) << 1) | ((c & 4) << 2) | ((c & 8) << 3));
+    }
+    return t;
+  }();
+  std::vector<std::uint8_t> code(nu);
+
   double v[8];
   std::uint32_t corner_vertex[8][8];
+  fill_plane(0);
   for (int z = 0; z + 1 < n; ++z) {
     // Plane z+1 reuses the half of plane z-1, whose edges are all finished.
     std::fill(slots.begin() + static_cast<std::ptrdiff_t>(((z + 1) & 1) * nu * nu * 7),
               slots.begin() + static_cast<std::ptrdiff_t>((((z + 1) & 1) + 1) * nu * nu * 7), kNoVertex);
+    fill_plane(z + 1);
+    const std::uint8_t* lower = inside.data() + static_cast<std::size_t>(z & 1) * nu * nu;
+    const std::uint8_t* upper = inside.data() + static_cast<std::size_t>((z + 1) & 1) * nu * nu;
     for (int y = 0; y + 1 < n; ++y) {
+      const std::size_t r0 = static_cast<std::size_t>(y) * nu, r1 = r0 + nu;
+      for (std::size_t x = 0; x < nu; ++x) {
+        code[x] = static_cast<std::uint8_t>(lower[r0 + x] | (lower[r1 + x] << 1) | (upper[r0 + x] << 2) | (upper[r1 + x] << 3));
+      }
       for (int x = 0; x + 1 < n; ++x) {
-        int mask = 0;
-        for (int c = 0; c < 8; ++c) {
-          v[c] = value(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-          mask |= (v[c] > iso) << c;
-        }
-        if (mask == 0 || mask == 255) continue;
+        const std::uint8_t c0 = code[static_cast<std::size_t>(x)], c1 = code[static_cast<std::size_t>(x) + 1];
+        if (c0 == c1 && (c0 == 0 || c0 == 15)) continue;
+        const int mask = kSpread[c0] | (kSpread[c1] << 1);
+        for (int c = 0; c < 8; ++c) v[c] = value(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
         for (auto& row : corner_vertex) std::fill(std::begin(row), std::end(row), kNoVertex);
         auto vertex = [&](int a, int b) {
           // a and b are a corner and a superset of it (in some order): the edge leaves the

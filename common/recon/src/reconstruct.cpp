@@ -3,15 +3,21 @@
 #include <fftw3.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
+#include <mutex>
 #include <numbers>
 #include <string>
+#include <vector>
 
 #include "chihat/bands/bands.hpp"
 #include "chihat/exact/exact_frame_engine.hpp"
+#include "band_limited_fft.hpp"
+#include "large_buffer.hpp"
 #include "chihat/spectrum/fftw_planner.hpp"
 
 namespace chihat {
@@ -24,9 +30,37 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-struct FftwFree {
-  void operator()(fftw_complex* p) const { fftw_free(p); }
+struct BufferFree {
+  void operator()(fftw_complex* p) const { std::free(p); }
 };
+
+}  // namespace
+
+namespace {
+
+// Canonical wavenumbers of each band, generated (a sort) once per process for the bands a
+// level of detail can reach; past kCachedWavenumberBand they are generated per call (a grid of
+// kMaxGridSize holds bands up to 255, whose lists would hold 0.4 GB).
+constexpr int kCachedWavenumberBand = 96;
+
+const std::vector<Wavenumber>& cached_wavenumbers(int b) {
+  static auto* flags = new std::array<std::once_flag, kCachedWavenumberBand + 1>;
+  static auto* lists = new std::array<std::vector<Wavenumber>, kCachedWavenumberBand + 1>;
+  const auto i = static_cast<std::size_t>(b);
+  std::call_once((*flags)[i], [&] { (*lists)[i] = band_wavenumbers(b); });
+  return (*lists)[i];
+}
+
+// Window weights by |k|² (an integer below (b+1)²): one pow per distinct radius, not per
+// coefficient.
+std::vector<double> weights_by_norm2(int band, Window window, double parameter) {
+  const double cutoff = band + 1.0;
+  std::vector<double> w(static_cast<std::size_t>((band + 1) * (band + 1)));
+  for (std::size_t q = 0; q < w.size(); ++q) {
+    w[q] = window_weight(window, std::sqrt(static_cast<double>(q)) / cutoff, parameter);
+  }
+  return w;
+}
 
 }  // namespace
 
@@ -61,8 +95,8 @@ Result<SampledField> sample_indicator(const ModelBands& bands, const Reconstruct
   const std::size_t nu = static_cast<std::size_t>(n);
   const std::size_t half = nu / 2 + 1;
   const std::size_t spectrum_count = nu * nu * half;
-  std::unique_ptr<fftw_complex[], FftwFree> spectrum(
-      static_cast<fftw_complex*>(fftw_malloc(spectrum_count * sizeof(fftw_complex))));
+  std::unique_ptr<fftw_complex[], BufferFree> spectrum(
+      static_cast<fftw_complex*>(detail::allocate_large(spectrum_count * sizeof(fftw_complex))));
   if (!spectrum) return make_error(ErrorCode::kLimit, "reconstruct: cannot allocate the spectrum");
 
   const Clock::time_point window_start = Clock::now();
@@ -74,16 +108,18 @@ Result<SampledField> sample_indicator(const ModelBands& bands, const Reconstruct
     slot[0] = v.real();
     slot[1] = v.imag();
   };
-  const double cutoff = band + 1.0;
+  const std::vector<double> weight = weights_by_norm2(band, options.window, options.window_parameter);
+  std::vector<Wavenumber> uncached;
   for (int b = 0; b <= band; ++b) {
     const auto& values = bands.bands[static_cast<std::size_t>(b)];
-    const std::vector<Wavenumber> ks = band_wavenumbers(b);
+    if (b > kCachedWavenumberBand) uncached = band_wavenumbers(b);
+    const std::vector<Wavenumber>& ks = b > kCachedWavenumberBand ? uncached : cached_wavenumbers(b);
     for (std::size_t i = 0; i < ks.size(); ++i) {
       const Wavenumber& k = ks[i];
-      const double r = std::sqrt(static_cast<double>(k[0] * k[0] + k[1] * k[1] + k[2] * k[2])) / cutoff;
+      const auto q = static_cast<std::size_t>(k[0] * k[0] + k[1] * k[1] + k[2] * k[2]);
       // (−1)^{k_x+k_y+k_z} moves sample 0 from the centre to the corner c − L/2 of the cube.
       const double sign = ((k[0] + k[1] + k[2]) & 1) ? -1.0 : 1.0;
-      const std::complex<double> v = values[i] * (sign * window_weight(options.window, r, options.window_parameter));
+      const std::complex<double> v = values[i] * (sign * weight[q]);
       put(k[0], k[1], k[2], v);
       // Representatives have k_x >= 0; those with k_x = 0 have their partner in the stored half
       // too, and FFTW expects that plane Hermitian.
@@ -93,15 +129,21 @@ Result<SampledField> sample_indicator(const ModelBands& bands, const Reconstruct
   const double window_seconds = seconds_since(window_start);
 
   const Clock::time_point fft_start = Clock::now();
-  fftw_plan plan = nullptr;
-  {
-    // FFTW's planner is process-global: one lock for it across the library (fftw_planner.hpp).
-    const detail::FftwPlannerLock planner(1);
-    plan = fftw_plan_dft_c2r_3d(n, n, n, spectrum.get(), field->data(), FFTW_ESTIMATE | FFTW_DESTROY_INPUT);
-  }
-  if (!plan) return make_error(ErrorCode::kInternal, "reconstruct: FFTW could not plan a " + std::to_string(n) + "^3 c2r");
-  fftw_execute(plan);
-  {
+  if (options.transform == FieldTransform::kPruned) {
+    auto plans = detail::BandLimitedC2r::get(n, band);
+    if (!plans) return plans.error();
+    (*plans)->execute(spectrum.get(), field->data());
+  } else {
+    fftw_plan plan = nullptr;
+    {
+      // FFTW's planner is process-global: one lock for it across the library (fftw_planner.hpp).
+      const detail::FftwPlannerLock planner(1);
+      plan = fftw_plan_dft_c2r_3d(n, n, n, spectrum.get(), field->data(), FFTW_ESTIMATE | FFTW_DESTROY_INPUT);
+    }
+    if (!plan) {
+      return make_error(ErrorCode::kInternal, "reconstruct: FFTW could not plan a " + std::to_string(n) + "^3 c2r");
+    }
+    fftw_execute(plan);
     const detail::FftwPlannerLock planner(1);
     fftw_destroy_plan(plan);
   }
@@ -114,11 +156,52 @@ Result<SampledField> sample_indicator(const ModelBands& bands, const Reconstruct
   return field;
 }
 
+std::vector<Vec3> field_normals(const SampledField& field, const TriangleMesh& mesh) {
+  std::vector<Vec3> normals(mesh.vertices.size());
+  bool degenerate = false;
+  for (std::size_t v = 0; v < normals.size(); ++v) {
+    const Vec3 g = field.gradient(mesh.vertices[v]);
+    const double length = norm(g);
+    if (length > 0 && std::isfinite(length)) {
+      normals[v] = (-1.0 / length) * g;
+    } else {
+      degenerate = true;
+    }
+  }
+  if (!degenerate) return normals;
+  // A flat spot of the field (a level at a critical value): fall back on the triangles there.
+  std::vector<Vec3> faces(mesh.vertices.size());
+  for (const Triangle& t : mesh.triangles) {
+    const Vec3 a = mesh.vertices[t[0]], b = mesh.vertices[t[1]], c = mesh.vertices[t[2]];
+    const Vec3 n = cross(b - a, c - a);
+    for (const std::uint32_t i : t) faces[i] = faces[i] + n;
+  }
+  for (std::size_t v = 0; v < normals.size(); ++v) {
+    if (normals[v] == Vec3{}) {
+      const double length = norm(faces[v]);
+      normals[v] = length > 0 ? (1.0 / length) * faces[v] : Vec3{0, 0, 1};
+    }
+  }
+  return normals;
+}
+
 Result<Reconstruction> reconstruct(const ModelBands& bands, const ReconstructOptions& options) {
   Reconstruction out;
   auto field = sample_indicator(bands, options, &out.timings);
   if (!field) return field.error();
   out.mesh = extract_isosurface(*field, options.iso, &out.isosurface);
+  out.isosurface_triangles = out.mesh.triangles.size();
+  if (options.simplify) {
+    out.simplify.emplace();
+    auto simplified = simplify_level(out.mesh, field->spacing(), *options.simplify, &*out.simplify);
+    if (!simplified) return simplified.error();
+    out.mesh = std::move(*simplified);
+  }
+  if (options.normals) {
+    const Clock::time_point start = Clock::now();
+    out.normals = field_normals(*field, out.mesh);
+    out.normal_seconds = seconds_since(start);
+  }
   return out;
 }
 

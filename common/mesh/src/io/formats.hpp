@@ -4,6 +4,7 @@
 // obj.cpp, off.cpp, ply.cpp (+ ply_header.cpp), stl.cpp. Readers take untrusted bytes and report
 // errors through the Context (messages "name: ..."); all are O(input size).
 
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -27,8 +28,8 @@ bool is_binary_stl_size(std::string_view bytes);
 bool starts_with_solid(std::string_view bytes);
 
 // Binary little-endian PLY, double or float coordinates, uchar/uint face lists.
-std::string ply_bytes(const TriangleMesh& mesh, bool as_float);
+std::string ply_bytes(const TriangleMesh& mesh, bool as_float, std::span<const Vec3> normals = {});
 // "v x y z" with 17 significant digits, "f a b c" 1-based.
-std::string obj_bytes(const TriangleMesh& mesh);
+std::string obj_bytes(const TriangleMesh& mesh, std::span<const Vec3> normals = {});
 
 }  // namespace chihat::mesh_io_detail

@@ -150,12 +150,12 @@ class ObjReader {
 
 Result<TriangleMesh> parse_obj(std::string_view bytes, const Context& ctx) { return ObjReader(ctx).read(bytes); }
 
-std::string obj_bytes(const TriangleMesh& mesh) {
+std::string obj_bytes(const TriangleMesh& mesh, std::span<const Vec3> normals) {
   std::string out = "# written by chihat\n";
-  out.reserve(mesh.vertices.size() * 72 + mesh.triangles.size() * 24);
+  out.reserve(mesh.vertices.size() * (normals.empty() ? 72 : 144) + mesh.triangles.size() * (normals.empty() ? 24 : 48));
   char buffer[32];
-  for (const Vec3& v : mesh.vertices) {
-    out += 'v';
+  auto put = [&](const char* statement, Vec3 v) {
+    out += statement;
     for (int axis = 0; axis < 3; ++axis) {
       // to_chars with precision 17 is %.17g without the locale: every double round-trips.
       const auto [end, ec] = std::to_chars(buffer, buffer + sizeof buffer, v[axis], std::chars_format::general, 17);
@@ -163,12 +163,16 @@ std::string obj_bytes(const TriangleMesh& mesh) {
       out.append(buffer, ec == std::errc() ? end : buffer);
     }
     out += '\n';
-  }
+  };
+  for (const Vec3& v : mesh.vertices) put("v", v);
+  for (const Vec3& n : normals) put("vn", n);
   for (const Triangle& t : mesh.triangles) {
     out += 'f';
     for (const std::uint32_t index : t) {
+      const std::string i = std::to_string(std::uint64_t{index} + 1);
       out += ' ';
-      out += std::to_string(std::uint64_t{index} + 1);
+      out += i;
+      if (!normals.empty()) out += "//" + i;  // vertex i has normal i
     }
     out += '\n';
   }

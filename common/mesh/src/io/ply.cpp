@@ -314,15 +314,19 @@ Result<TriangleMesh> parse_ply(std::string_view bytes, const Context& ctx) {
   return mesh;
 }
 
-std::string ply_bytes(const TriangleMesh& mesh, bool as_float) {
+std::string ply_bytes(const TriangleMesh& mesh, bool as_float, std::span<const Vec3> normals) {
   std::string out = "ply\nformat binary_little_endian 1.0\ncomment written by chihat\n";
   out += "element vertex " + std::to_string(mesh.vertices.size()) + "\n";
   const char* type = as_float ? "float" : "double";
   for (const char* axis : {"x", "y", "z"}) out += std::string("property ") + type + " " + axis + "\n";
+  if (!normals.empty()) {
+    for (const char* axis : {"nx", "ny", "nz"}) out += std::string("property ") + type + " " + axis + "\n";
+  }
   out += "element face " + std::to_string(mesh.triangles.size()) + "\n";
   out += "property list uchar uint vertex_indices\nend_header\n";
-  out.reserve(out.size() + mesh.vertices.size() * (as_float ? 12 : 24) + mesh.triangles.size() * 13);
-  for (const Vec3& v : mesh.vertices) {
+  const std::size_t per_vertex = (as_float ? 12 : 24) * (normals.empty() ? 1 : 2);
+  out.reserve(out.size() + mesh.vertices.size() * per_vertex + mesh.triangles.size() * 13);
+  auto put = [&](Vec3 v) {
     for (int axis = 0; axis < 3; ++axis) {
       if (as_float) {
         put_le(out, std::bit_cast<std::uint32_t>(static_cast<float>(v[axis])));
@@ -330,6 +334,10 @@ std::string ply_bytes(const TriangleMesh& mesh, bool as_float) {
         put_le(out, v[axis]);
       }
     }
+  };
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
+    put(mesh.vertices[i]);
+    if (!normals.empty()) put(normals[i]);
   }
   for (const Triangle& t : mesh.triangles) {
     out.push_back(3);

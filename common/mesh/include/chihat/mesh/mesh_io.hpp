@@ -18,6 +18,7 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -50,6 +51,10 @@ Result<TriangleMesh> read_mesh(const std::filesystem::path& path, const MeshLimi
 // %.17g coordinates, chosen by the extension (.ply / .obj). Atomic: writes a temporary file in the
 // same directory and renames it. O(V + T).
 Result<bool> write_mesh(const TriangleMesh& mesh, const std::filesystem::path& path,
+                        bool as_float = false);
+// The same with one normal per vertex (empty: none; another count is kInvalidArgument): PLY
+// vertex properties nx ny nz after x y z (same type), OBJ `vn` lines and faces `f i//i ...`.
+Result<bool> write_mesh(const TriangleMesh& mesh, std::span<const Vec3> normals, const std::filesystem::path& path,
                         bool as_float = false);
 
 // The bytes write_mesh would write, for kPly or kObj (kInvalidArgument otherwise). O(V + T).

@@ -27,7 +27,7 @@ inline constexpr int kMaxGridSize = 512;  // 512³ doubles = 1 GiB
 Result<int> grid_size_for_band(int band, double oversampling = 2.0);
 
 // Samples of the band-limited indicator on the periodic grid of the frame. Owns its buffer
-// (64-byte aligned, n³ doubles). Move-only.
+// (64-byte aligned, n³ doubles; huge pages asked for when large, src/large_buffer.hpp). Move-only.
 class SampledField {
  public:
   // kInvalidArgument for n outside 2..kMaxGridSize or a non-positive spacing; kLimit when the
@@ -47,6 +47,10 @@ class SampledField {
   Vec3 position(double x, double y, double z) const {
     return {origin_.x + x * spacing_, origin_.y + y * spacing_, origin_.z + z * spacing_};
   }
+  // The field's gradient at p (mesh units⁻¹): central differences at the samples (the field is
+  // periodic, so the grid wraps around), trilinearly interpolated — continuous across cells,
+  // unlike the gradient of the trilinear interpolant. O(1): 48 reads.
+  Vec3 gradient(Vec3 p) const;
 
  private:
   struct Free {

@@ -1,0 +1,151 @@
+// meshoptimizer's simplifier, checked (simplify.hpp).
+#include "chihat/recon/simplify.hpp"
+
+#include <meshoptimizer.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "chihat/mesh/mesh_check.hpp"
+
+namespace chihat {
+
+namespace {
+
+// The indices kept, as a mesh over the vertices they use (in their original order).
+TriangleMesh compact(const TriangleMesh& mesh, const std::vector<unsigned>& indices) {
+  constexpr std::uint32_t kUnused = std::numeric_limits<std::uint32_t>::max();
+  std::vector<std::uint32_t> remap(mesh.vertices.size(), kUnused);
+  for (const unsigned i : indices) remap[i] = 0;
+  TriangleMesh out;
+  for (std::size_t v = 0; v < remap.size(); ++v) {
+    if (remap[v] == kUnused) continue;
+    remap[v] = static_cast<std::uint32_t>(out.vertices.size());
+    out.vertices.push_back(mesh.vertices[v]);
+  }
+  out.triangles.reserve(indices.size() / 3);
+  for (std::size_t t = 0; t + 2 < indices.size(); t += 3) {
+    out.triangles.push_back({remap[indices[t]], remap[indices[t + 1]], remap[indices[t + 2]]});
+  }
+  return out;
+}
+
+struct Topology {
+  std::size_t components = 0;
+  long genus = 0;
+};
+
+// Components and genus of a closed, edge-manifold surface (an isosurface is one by construction):
+// union-find over the triangles' vertices, χ = V − E + F with E = 3F/2. The same figures as
+// make_solid's report, in O(T α) instead of its O(T log T) edge sort (which cost as much as
+// the isosurface itself at band 32).
+Topology closed_surface_topology(const TriangleMesh& mesh) {
+  std::vector<std::uint32_t> parent(mesh.vertices.size());
+  for (std::size_t v = 0; v < parent.size(); ++v) parent[v] = static_cast<std::uint32_t>(v);
+  auto find = [&](std::uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  std::vector<bool> used(mesh.vertices.size());
+  for (const Triangle& t : mesh.triangles) {
+    for (const std::uint32_t v : t) used[v] = true;
+    parent[find(t[1])] = find(t[0]);
+    parent[find(t[2])] = find(t[0]);
+  }
+  long vertices = 0, roots = 0;
+  for (std::size_t v = 0; v < parent.size(); ++v) {
+    if (!used[v]) continue;
+    ++vertices;
+    roots += find(static_cast<std::uint32_t>(v)) == v;
+  }
+  const long faces = static_cast<long>(mesh.triangles.size());
+  const long chi = vertices - faces / 2;  // V − 3F/2 + F
+  return {static_cast<std::size_t>(roots), roots - chi / 2};
+}
+
+}  // namespace
+
+Result<TriangleMesh> simplify_level(const TriangleMesh& mesh, double spacing, const SimplifyOptions& options,
+                                    SimplifyStats* stats) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!(spacing > 0) || !std::isfinite(spacing)) {
+    return make_error(ErrorCode::kInvalidArgument, "simplify: the grid spacing must be positive and finite");
+  }
+  if (!(options.error > 0) || !std::isfinite(options.error)) {
+    return make_error(ErrorCode::kInvalidArgument, "simplify: the error target must be positive and finite");
+  }
+  SimplifyStats local;
+  SimplifyStats& s = stats ? *stats : local;
+  s = SimplifyStats{};
+  s.triangles_in = s.triangles_out = mesh.triangles.size();
+  auto finish = [&](TriangleMesh result) {
+    s.triangles_out = result.triangles.size();
+    s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  };
+  if (mesh.triangles.empty()) return finish(mesh);
+  const Topology before = closed_surface_topology(mesh);
+
+  // meshoptimizer works in float: positions relative to the box centre keep their precision
+  // for a model far from the origin.
+  const Vec3 centre = bounding_box(mesh).centre();
+  std::vector<float> positions(3 * mesh.vertices.size());
+  for (std::size_t v = 0; v < mesh.vertices.size(); ++v) {
+    const Vec3 p = mesh.vertices[v] - centre;
+    positions[3 * v] = static_cast<float>(p.x);
+    positions[3 * v + 1] = static_cast<float>(p.y);
+    positions[3 * v + 2] = static_cast<float>(p.z);
+  }
+  std::vector<unsigned> indices(3 * mesh.triangles.size());
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    for (int c = 0; c < 3; ++c) indices[3 * t + static_cast<std::size_t>(c)] = mesh.triangles[t][static_cast<std::size_t>(c)];
+  }
+  const double scale = meshopt_simplifyScale(positions.data(), mesh.vertices.size(), 3 * sizeof(float));
+  if (!(scale > 0)) return finish(mesh);  // all vertices at one point: nothing to collapse
+
+  std::vector<unsigned> out(indices.size());
+  auto run = [&](const std::vector<unsigned>& in, std::size_t target_triangles, double relative_error) {
+    float reached = 0;
+    const std::size_t count = meshopt_simplify(out.data(), in.data(), in.size(), positions.data(),
+                                               mesh.vertices.size(), 3 * sizeof(float), 3 * target_triangles,
+                                               static_cast<float>(relative_error), 0, &reached);
+    s.error = std::max(s.error, static_cast<double>(reached) * scale);
+    return std::vector<unsigned>(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(count));
+  };
+  // A result must be the same kind of solid as the input: make_solid accepts it (closed,
+  // oriented, edge-manifold, positive volume) with nothing dropped, same components and genus.
+  auto check = [&](const TriangleMesh& candidate) -> std::string {
+    auto after = make_solid(candidate, "simplified level of detail");
+    if (!after) return after.error().message;
+    if (after->report.dropped_triangles > 0) return "degenerate triangles";
+    if (after->report.components != before.components || after->report.genus != before.genus) {
+      return "topology changed (" + std::to_string(after->report.components) + " components, genus " +
+             std::to_string(after->report.genus) + "; before " + std::to_string(before.components) + ", genus " +
+             std::to_string(before.genus) + ")";
+    }
+    return {};
+  };
+  for (const double fraction : {1.0, 0.5, 0.25}) {
+    ++s.attempts;
+    s.error = 0;
+    std::vector<unsigned> kept = run(indices, 0, fraction * options.error * spacing / scale);
+    if (options.max_triangles > 0 && kept.size() / 3 > options.max_triangles) {
+      kept = run(kept, options.max_triangles, std::numeric_limits<float>::max());
+    }
+    TriangleMesh candidate = compact(mesh, kept);
+    const std::string problem = check(candidate);
+    if (problem.empty()) return finish(std::move(candidate));
+    if (!s.note.empty()) s.note += "; ";
+    s.note += "error " + std::to_string(fraction * options.error) + " h: " + problem;
+  }
+  s.unsimplified = true;
+  s.error = 0;
+  return finish(mesh);
+}
+
+}  // namespace chihat
