@@ -35,6 +35,8 @@ TriangleMesh compact(const TriangleMesh& mesh, const std::vector<unsigned>& indi
   return out;
 }
 
+constexpr int kAttempts = 4;
+
 struct Topology {
   std::size_t components = 0;
   long genus = 0;
@@ -66,6 +68,33 @@ Topology closed_surface_topology(const TriangleMesh& mesh) {
   const long faces = static_cast<long>(mesh.triangles.size());
   const long chi = vertices - faces / 2;  // V − 3F/2 + F
   return {static_cast<std::size_t>(roots), roots - chi / 2};
+}
+
+// The vertices of every edge that is not used exactly once in each direction (a closed,
+// oriented, edge-manifold surface has none). O(T log T).
+std::vector<std::uint32_t> edge_defects(const std::vector<unsigned>& indices) {
+  std::vector<std::uint64_t> directed;
+  directed.reserve(indices.size());
+  for (std::size_t t = 0; t + 2 < indices.size(); t += 3) {
+    for (int i = 0; i < 3; ++i) {
+      const std::uint64_t a = indices[t + static_cast<std::size_t>(i)], b = indices[t + static_cast<std::size_t>((i + 1) % 3)];
+      directed.push_back(a << 32 | b);
+    }
+  }
+  std::sort(directed.begin(), directed.end());
+  std::vector<std::uint32_t> out;
+  for (std::size_t e = 0; e < directed.size(); ++e) {
+    const std::uint64_t reverse = directed[e] << 32 | directed[e] >> 32;
+    const bool repeated = (e > 0 && directed[e - 1] == directed[e]) ||
+                          (e + 1 < directed.size() && directed[e + 1] == directed[e]);
+    if (repeated || !std::binary_search(directed.begin(), directed.end(), reverse)) {
+      out.push_back(static_cast<std::uint32_t>(directed[e] >> 32));
+      out.push_back(static_cast<std::uint32_t>(directed[e] & 0xFFFFFFFFu));
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
 }
 
 }  // namespace
@@ -109,11 +138,12 @@ Result<TriangleMesh> simplify_level(const TriangleMesh& mesh, double spacing, co
   if (!(scale > 0)) return finish(mesh);  // all vertices at one point: nothing to collapse
 
   std::vector<unsigned> out(indices.size());
-  auto run = [&](const std::vector<unsigned>& in, std::size_t target_triangles, double relative_error) {
+  auto run = [&](const std::vector<unsigned>& in, std::size_t target_triangles, double relative_error,
+                 unsigned flags) {
     float reached = 0;
     const std::size_t count = meshopt_simplify(out.data(), in.data(), in.size(), positions.data(),
                                                mesh.vertices.size(), 3 * sizeof(float), 3 * target_triangles,
-                                               static_cast<float>(relative_error), 0, &reached);
+                                               static_cast<float>(relative_error), flags, &reached);
     s.error = std::max(s.error, static_cast<double>(reached) * scale);
     return std::vector<unsigned>(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(count));
   };
@@ -130,18 +160,53 @@ Result<TriangleMesh> simplify_level(const TriangleMesh& mesh, double spacing, co
     }
     return {};
   };
-  for (const double fraction : {1.0, 0.5, 0.25}) {
+  // meshoptimizer does not check the link condition: where two sheets of the surface come within
+  // a collapse of each other it can make an edge of four triangles. Such places are frozen —
+  // the isosurface's triangles within `radius` of them kept as they are, the rest simplified with
+  // its border (the frozen region's rim) locked, so the two still fit edge to edge — and the
+  // radius doubles while defects remain. A topology change without a defective edge halves the
+  // error instead.
+  std::vector<bool> frozen(mesh.vertices.size(), false);
+  double fraction = 1, radius = 2 * spacing;
+  for (int attempt = 0; attempt < kAttempts; ++attempt) {
     ++s.attempts;
     s.error = 0;
-    std::vector<unsigned> kept = run(indices, 0, fraction * options.error * spacing / scale);
-    if (options.max_triangles > 0 && kept.size() / 3 > options.max_triangles) {
-      kept = run(kept, options.max_triangles, std::numeric_limits<float>::max());
+    std::vector<unsigned> free, kept_as_is;
+    for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+      const Triangle& tri = mesh.triangles[t];
+      auto& into = frozen[tri[0]] || frozen[tri[1]] || frozen[tri[2]] ? kept_as_is : free;
+      into.insert(into.end(), tri.begin(), tri.end());
     }
-    TriangleMesh candidate = compact(mesh, kept);
-    const std::string problem = check(candidate);
-    if (problem.empty()) return finish(std::move(candidate));
+    const unsigned flags = kept_as_is.empty() ? 0u : static_cast<unsigned>(meshopt_SimplifyLockBorder);
+    std::vector<unsigned> kept = run(free, 0, fraction * options.error * spacing / scale, flags);
+    if (options.max_triangles > 0 && (kept.size() + kept_as_is.size()) / 3 > options.max_triangles) {
+      const std::size_t frozen_triangles = kept_as_is.size() / 3;
+      kept = run(kept, options.max_triangles > frozen_triangles ? options.max_triangles - frozen_triangles : 1,
+                 std::numeric_limits<float>::max(), flags);
+    }
+    kept.insert(kept.end(), kept_as_is.begin(), kept_as_is.end());
+    const std::vector<std::uint32_t> defects = edge_defects(kept);
+    std::string problem;
+    if (defects.empty()) {
+      TriangleMesh candidate = compact(mesh, kept);
+      problem = check(candidate);
+      if (problem.empty()) return finish(std::move(candidate));
+      fraction *= 0.5;
+    } else {
+      problem = std::to_string(defects.size()) + " vertices on edges not used once each way; frozen within " +
+                std::to_string(radius / spacing) + " h of them";
+      for (std::size_t v = 0; v < mesh.vertices.size(); ++v) {
+        for (const std::uint32_t d : defects) {
+          if (norm(mesh.vertices[v] - mesh.vertices[d]) < radius) {
+            frozen[v] = true;
+            break;
+          }
+        }
+      }
+      radius *= 2;
+    }
     if (!s.note.empty()) s.note += "; ";
-    s.note += "error " + std::to_string(fraction * options.error) + " h: " + problem;
+    s.note += "attempt " + std::to_string(attempt + 1) + ": " + problem;
   }
   s.unsimplified = true;
   s.error = 0;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -125,6 +126,45 @@ TEST(LevelOfDetail, SimplifiedLevelsStaySolids) {
     auto d = compare_meshes(simplified->mesh, plain->mesh, {.samples = 4000});
     ASSERT_TRUE(d.ok());
     EXPECT_LT(d->distance.hausdorff, spacing) << what;
+  }
+}
+
+// Whatever meshoptimizer does with an error far above the features — a thin slab, a slab and a
+// box a hair apart, a torus at 50× its spacing — the result is the same solid (same components
+// and genus, manifold) or the input kept and flagged. These inputs make meshoptimizer produce
+// edges of four triangles (frozen and redone), empty and flat results (error halved).
+TEST(LevelOfDetail, SimplificationNeverBreaksTheSolid) {
+  auto fine = [](TriangleMesh m) {
+    for (int i = 0; i < 4; ++i) m = test::subdivide4(m);
+    return m;
+  };
+  TriangleMesh slab = fine(test::make_box({0, 0, 0}, {1, 1, 0.01}));
+  TriangleMesh pair = slab;
+  const TriangleMesh second = fine(test::make_box({0, 0, 0.0101}, {1, 1, 0.03}));
+  const std::uint32_t offset = static_cast<std::uint32_t>(pair.vertices.size());
+  pair.vertices.insert(pair.vertices.end(), second.vertices.begin(), second.vertices.end());
+  for (const Triangle& t : second.triangles) pair.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+  const TriangleMesh torus = reference_mesh("torus-32x16.off");
+  for (const auto& [name, mesh] : {std::pair<const char*, const TriangleMesh*>{"slab", &slab}, {"pair", &pair},
+                                   {"torus", &torus}}) {
+    auto before = make_solid(*mesh, name);
+    ASSERT_TRUE(before.ok()) << name << ": " << before.error().message;
+    for (const double error : {0.5, 5.0, 50.0}) {
+      SimplifyStats stats;
+      auto r = simplify_level(*mesh, 0.01, {.error = error}, &stats);
+      ASSERT_TRUE(r.ok()) << name;
+      auto after = make_solid(*r, name);
+      ASSERT_TRUE(after.ok()) << name << " error " << error << ": " << after.error().message;
+      EXPECT_EQ(after->report.components, before->report.components) << name << " error " << error;
+      EXPECT_EQ(after->report.genus, before->report.genus) << name << " error " << error;
+      EXPECT_TRUE(vertex_manifold(*r)) << name << " error " << error;
+      EXPECT_EQ(stats.triangles_out, r->triangles.size());
+      EXPECT_TRUE(stats.unsimplified ? r->triangles.size() == mesh->triangles.size()
+                                     : r->triangles.size() <= mesh->triangles.size())
+          << name << " error " << error << ": " << stats.note;
+      std::printf("  %s error %g: %zu -> %zu triangles, %d attempts%s%s\n", name, error, mesh->triangles.size(),
+                  r->triangles.size(), stats.attempts, stats.note.empty() ? "" : ": ", stats.note.c_str());
+    }
   }
 }
 

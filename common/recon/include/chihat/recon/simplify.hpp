@@ -7,10 +7,11 @@
 // changes its distance to the original by less than the band limit does. So the error target
 // is a fraction of the grid spacing (kDefaultSimplifyError, chosen by the measurements of
 // docs/reconstruction.md, "Simplification"). meshoptimizer's simplifier keeps the topology of
-// manifold regions but guarantees nothing: every result is checked (make_solid, components and
-// genus against the input); a result that fails is redone at half, then a quarter of the error
-// (a closed surface has no border to lock), and the input is returned unsimplified if those
-// fail too (stats say which).
+// manifold regions but guarantees nothing (it does not check the link condition): every result
+// is checked (every edge used once each way, make_solid, components and genus against the
+// input). Where edges come out wrong, the isosurface around them (2, 4, 8 h) is kept as it is and
+// the rest simplified with that region's rim locked; a topology change elsewhere halves the
+// error; after four attempts the input is returned unsimplified (stats say which and why).
 //
 // Units: errors in mesh units or fractions of the spacing as named. Ownership: inputs borrowed,
 // result owned by the caller. Thread safety: free functions, may run concurrently. Complexity:
@@ -35,7 +36,7 @@ struct SimplifyOptions {
 struct SimplifyStats {
   std::size_t triangles_in = 0, triangles_out = 0;
   double error = 0;            // meshoptimizer's reported deviation of the result, mesh units
-  int attempts = 0;            // simplifier runs (1 unless a result failed the check)
+  int attempts = 0;            // simplifier runs (1 unless a result failed the check), at most 4
   bool unsimplified = false;   // every attempt failed the check: the input is returned
   std::string note;            // why an attempt was redone, empty if none was
   double seconds = 0;
