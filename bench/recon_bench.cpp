@@ -22,6 +22,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,16 @@ using namespace chihat;
 using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+// The mesh as a solid, or nullopt after printing why not.
+std::optional<SolidMesh> load_mesh(const std::string& path) {
+  auto solid = load_solid(path);
+  if (!solid) {
+    std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
+    return std::nullopt;
+  }
+  return std::move(*solid);
+}
 
 // Bands 0..top of a mesh: read from `cache` when it holds enough of them, else computed
 // (ExactFrameEngine, all threads) and written there. `seconds_per_band` gets each band's time
@@ -74,11 +85,8 @@ struct Timed {
 // plans, run alternately (best of R each, so the machine's load hits both alike); the geometry
 // of the two must agree; then simplification and normals on the pruned level.
 int timing(const std::string& path, const std::vector<int>& levels, int repeat, const std::string& cache) {
-  auto solid = load_solid(path);
-  if (!solid) {
-    std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
-    return 1;
-  }
+  auto solid = load_mesh(path);
+  if (!solid) return 1;
   const int top = *std::max_element(levels.begin(), levels.end());
   std::vector<double> band_seconds;
   const Clock::time_point start = Clock::now();
@@ -173,11 +181,8 @@ int simplification(const std::vector<std::string>& paths, const std::vector<int>
   std::printf("| mesh | band | error target (h) | triangles | Hausdorff | mean distance | H / H₀ | mean / mean₀ | "
               "attempts | simplify (ms) | isosurface (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& path : paths) {
-    auto solid = load_solid(path);
-    if (!solid) {
-      std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
-      return 1;
-    }
+    auto solid = load_mesh(path);
+    if (!solid) return 1;
     const std::string name = std::filesystem::path(path).stem().string();
     auto bands = bands_for(solid->mesh, top, band_cache(cache_dir, path, top), nullptr);
     if (!bands) return 1;
@@ -242,11 +247,8 @@ int quality(const std::vector<std::string>& paths, const std::vector<int>& level
       "|---|---|---|---|---|\n";
   for (std::size_t at; (at = summary.find("SCAN")) != std::string::npos;) summary.replace(at, 4, std::to_string(scan_to));
   for (const auto& path : paths) {
-    auto solid = load_solid(path);
-    if (!solid) {
-      std::fprintf(stderr, "recon_bench: %s\n", solid.error().message.c_str());
-      return 1;
-    }
+    auto solid = load_mesh(path);
+    if (!solid) return 1;
     const std::string name = std::filesystem::path(path).filename().string();
     const Clock::time_point start = Clock::now();
     auto bands = bands_for(solid->mesh, top, band_cache(cache_dir, path, top), nullptr);

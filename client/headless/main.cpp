@@ -59,6 +59,9 @@ struct Args {
   double connect_timeout = 5;
   double read_timeout = 120;
   std::uint64_t rate = 0;
+  bool no_simplify = false;
+  std::size_t max_triangles = 0;
+  bool no_normals = false;
 };
 
 void usage_error(const std::string& message) {
@@ -115,6 +118,10 @@ void add_options(CLI::App& app, Args& a) {
       ->check(CLI::Range(0.1, 86400.0))
       ->capture_default_str();
   app.add_option("--rate", a.rate, "Payload bytes per second asked of the server (0: unlimited)")->capture_default_str();
+  app.add_flag("--no-simplify", a.no_simplify, "Write each level's isosurface as extracted (no simplification)");
+  app.add_option("--max-triangles", a.max_triangles, "Simplify each level further, to at most N triangles (0: no cap)")
+      ->capture_default_str();
+  app.add_flag("--no-normals", a.no_normals, "Write no vertex normals (default: from the field's gradient)");
 }
 
 // One line (text or JSON) for a level written.
@@ -131,6 +138,8 @@ void report_level(bool json, int band, std::size_t coefficients, const StreamSna
                         {"fft_seconds", level.timings.fft_seconds},
                         {"window_seconds", level.timings.window_seconds},
                         {"isosurface_seconds", level.isosurface.seconds},
+                        {"isosurface_triangles", level.isosurface_triangles},
+                        {"simplify_seconds", level.simplify ? level.simplify->seconds : 0.0},
                         {"grid", level.timings.grid},
                         {"triangles", level.mesh.triangles.size()},
                         {"vertices", level.mesh.vertices.size()},
@@ -140,10 +149,11 @@ void report_level(bool json, int band, std::size_t coefficients, const StreamSna
     std::cout << j.dump() << std::endl;
   } else {
     std::printf("band %3d: %8zu coefficients, %10llu bytes received, %8.3f s since connect, reconstruction %.3f s "
-                "(fft %.3f, window %.3f, isosurface %.3f), %zu triangles%s%s\n",
+                "(fft %.3f, window %.3f, isosurface %.3f, simplification %.3f), %zu triangles%s%s\n",
                 band, coefficients, static_cast<unsigned long long>(s.bytes_received), ready,
                 seconds, level.timings.fft_seconds, level.timings.window_seconds, level.isosurface.seconds,
-                level.mesh.triangles.size(), file.empty() ? "" : " -> ", file.c_str());
+                level.simplify ? level.simplify->seconds : 0.0, level.mesh.triangles.size(), file.empty() ? "" : " -> ",
+                file.c_str());
     if (level.mesh.triangles.empty()) std::printf("          (empty: the band-limited indicator stays below 1/2)\n");
     std::fflush(stdout);
   }
@@ -263,6 +273,8 @@ int main(int argc, char** argv) {
     ro.band = band;
     ro.window = *window;
     ro.window_parameter = a.window_parameter;
+    if (!a.no_simplify) ro.simplify = SimplifyOptions{.max_triangles = a.max_triangles};
+    ro.normals = !a.no_normals && !a.out.empty();
     auto level = reconstruct(*bands, ro);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!level) {
@@ -274,7 +286,7 @@ int main(int argc, char** argv) {
       char name[96];
       std::snprintf(name, sizeof name, "-b%03d.%s", band, a.format.c_str());
       const std::filesystem::path path = out_dir / (a.model + name);
-      auto written = write_mesh(level->mesh, path);
+      auto written = write_mesh(level->mesh, level->normals, path);
       if (!written) {
         std::fprintf(stderr, "chihat-client: %s\n", written.error().message.c_str());
         return kExitFailure;

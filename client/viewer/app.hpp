@@ -54,6 +54,8 @@ struct Options {
   double zoom = 1;
   std::string view_mode = "whole";
   std::string box;  // fractions of the bounding box: x0,y0,z0,x1,y1,z1
+  bool no_simplify = false;
+  std::size_t max_triangles = 0;
 };
 
 // Prints "chihat-view: MESSAGE" to stderr and returns `code`, for `return fail(...)`.

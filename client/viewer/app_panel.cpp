@@ -51,7 +51,7 @@ void App::draw_panel() {
   ImGui::Separator();
   if (shown_) {
     ImGui::Text("level           band %d, %zu coefficients", shown_->band, shown_->coefficients);
-    ImGui::Text("triangles       %zu", shown_->triangles());
+    ImGui::Text("triangles       %zu (isosurface %zu)", shown_->triangles(), shown_->isosurface_triangles);
     ImGui::Text("reconstruction  %.3f s (grid %d^3)", shown_->seconds, shown_->grid);
   } else {
     ImGui::Text("level           waiting for band 0");

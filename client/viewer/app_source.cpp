@@ -21,6 +21,7 @@ int App::open_source() {
   Result<Window> window = parse_window(opt_.window);
   if (!window) return fail("--window: " + window.error().message, kExitUsage);
   recon_.window = *window;
+  if (!opt_.no_simplify) recon_.simplify = SimplifyOptions{.max_triangles = opt_.max_triangles};
   const int modes = (!opt_.url.empty() ? 1 : 0) + (!opt_.mesh_file.empty() ? 1 : 0) + (!opt_.bands_file.empty() ? 1 : 0);
   if (modes != 1) return fail("give either URL MODEL, --mesh FILE or --bands-file FILE (see --help)", kExitUsage);
   if (!opt_.url.empty() && opt_.model.empty()) return fail("URL given without MODEL (see --help)", kExitUsage);

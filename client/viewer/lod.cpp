@@ -110,7 +110,7 @@ std::uint64_t BandStore::version() const {
   return version_;
 }
 
-LodMesh make_lod_mesh(const TriangleMesh& mesh, Vec3 origin) {
+LodMesh make_lod_mesh(const TriangleMesh& mesh, Vec3 origin, std::span<const Vec3> normals) {
   LodMesh out;
   const std::size_t nv = mesh.vertices.size();
   out.positions.resize(3 * nv);
@@ -132,9 +132,10 @@ LodMesh make_lod_mesh(const TriangleMesh& mesh, Vec3 origin) {
     out.indices.insert(out.indices.end(), t.begin(), t.end());
   }
   out.normals.resize(3 * nv);
+  const bool given = normals.size() == nv;
   for (std::size_t i = 0; i < nv; ++i) {
     const double len = norm(sum[i]);
-    const Vec3 n = len > 0 ? (1.0 / len) * sum[i] : Vec3{0, 0, 1};
+    const Vec3 n = given ? normals[i] : (len > 0 ? (1.0 / len) * sum[i] : Vec3{0, 0, 1});
     out.normals[3 * i] = static_cast<float>(n.x);
     out.normals[3 * i + 1] = static_cast<float>(n.y);
     out.normals[3 * i + 2] = static_cast<float>(n.z);
@@ -247,12 +248,13 @@ void LodWorker::run() {
       if (cache_generation_ == prefix_generation) cache_[band] = empty;
       continue;
     }
-    auto lod = std::make_shared<LodMesh>(make_lod_mesh(recon->mesh, bands->frame.centre()));
+    auto lod = std::make_shared<LodMesh>(make_lod_mesh(recon->mesh, bands->frame.centre(), recon->normals));
     lod->generation = prefix_generation;
     lod->band = band;
     lod->coefficients = cumulative_size(band);
     lod->seconds = seconds;
     lod->grid = recon->timings.grid;
+    lod->isosurface_triangles = recon->isosurface_triangles;
     if (cache_generation_ != prefix_generation) continue;
     cache_[band] = lod;
     latest_ = lod;

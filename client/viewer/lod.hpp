@@ -17,6 +17,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -85,8 +86,8 @@ class BandStore final : public BandSource {
   Clock::time_point start_ = Clock::now();
 };
 
-// A level of detail ready to upload: float32 positions relative to `origin`, per-vertex
-// area-weighted normals, 32-bit indices.
+// A level of detail ready to upload: float32 positions relative to `origin`, per-vertex unit
+// normals (a level's from its field's gradient, Reconstruction::normals), 32-bit indices.
 struct LodMesh {
   std::uint64_t generation = 0;
   int band = -1;
@@ -97,11 +98,13 @@ struct LodMesh {
   std::size_t coefficients = 0;  // cumulative_size(band)
   double seconds = 0;            // reconstruction wall time (field + isosurface), seconds
   int grid = 0;                  // samples per axis
+  std::size_t isosurface_triangles = 0;  // before simplification
 };
 
 // Positions relative to `origin` and smooth normals of any triangle mesh (also the original
-// mesh of the overlay). O(V + T).
-LodMesh make_lod_mesh(const TriangleMesh& mesh, Vec3 origin);
+// mesh of the overlay): `normals` when it has one per vertex (a level's field normals), else
+// area-weighted triangle normals. O(V + T).
+LodMesh make_lod_mesh(const TriangleMesh& mesh, Vec3 origin, std::span<const Vec3> normals = {});
 
 class LodWorker {
  public:

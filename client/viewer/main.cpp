@@ -38,6 +38,8 @@ int main(int argc, char** argv) {
   app.add_option("--zoom", o.zoom, "initial camera distance factor (< 1: closer; default 1 frames the model)");
   app.add_option("--view-mode", o.view_mode, "view-dependent stream: whole (default), frustum (the view) or box");
   app.add_option("--box", o.box, "the box of --view-mode box as fractions of the bounding box: x0,y0,z0,x1,y1,z1");
+  app.add_flag("--no-simplify", o.no_simplify, "show each level's isosurface as extracted (no simplification)");
+  app.add_option("--max-triangles", o.max_triangles, "simplify each level further, to at most N triangles (0: no cap)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

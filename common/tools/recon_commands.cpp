@@ -58,6 +58,10 @@ struct LodOptions {
   double oversampling = 2.0;
   std::size_t samples = 20000;
   int threads = 0;
+  bool no_simplify = false;
+  std::size_t max_triangles = 0;
+  double simplify_error = kDefaultSimplifyError;
+  bool no_normals = false;
 };
 
 void add_lod_options(CLI::App* cmd, LodOptions& o) {
@@ -71,6 +75,12 @@ void add_lod_options(CLI::App* cmd, LodOptions& o) {
       ->default_str("2")
       ->check(CLI::Range(1.0, 8.0));
   cmd->add_option("--threads", o.threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  cmd->add_flag("--no-simplify", o.no_simplify, "Write the isosurface as extracted (no simplification)");
+  cmd->add_option("--max-triangles", o.max_triangles, "Simplify further, down to at most N triangles (0: no cap)");
+  cmd->add_option("--simplify-error", o.simplify_error, "Simplification's error target, in grid spacings")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-6, 100.0));
+  cmd->add_flag("--no-normals", o.no_normals, "Write no vertex normals (default: from the field's gradient)");
 }
 
 Result<ReconstructOptions> reconstruct_options(const LodOptions& o, int band) {
@@ -87,6 +97,8 @@ Result<ReconstructOptions> reconstruct_options(const LodOptions& o, int band) {
   r.window_parameter = o.window_parameter;
   r.grid = o.grid;
   r.oversampling = o.oversampling;
+  if (!o.no_simplify) r.simplify = SimplifyOptions{.error = o.simplify_error, .max_triangles = o.max_triangles};
+  r.normals = !o.no_normals;
   return r;
 }
 
@@ -101,9 +113,19 @@ void print_lod(const Reconstruction& r, const ReconstructOptions& options) {
                                                                 : default_window_parameter(options.window));
   }
   std::printf("\n");
-  std::printf("mesh         %zu triangles, %zu vertices\n", r.mesh.triangles.size(), r.mesh.vertices.size());
-  std::printf("time         window %.3f s, fft %.3f s, isosurface %.3f s\n", r.timings.window_seconds,
+  std::printf("mesh         %zu triangles, %zu vertices%s\n", r.mesh.triangles.size(), r.mesh.vertices.size(),
+              r.normals.empty() ? "" : " (with normals)");
+  if (r.simplify) {
+    std::printf("simplified   %zu -> %zu triangles, error target %g grid spacings, reached %.3g mesh units%s\n",
+                r.simplify->triangles_in, r.simplify->triangles_out, options.simplify->error, r.simplify->error,
+                r.simplify->unsimplified ? " (every attempt failed the solid check: kept unsimplified)" : "");
+    if (!r.simplify->note.empty()) std::printf("note         %s\n", r.simplify->note.c_str());
+  }
+  std::printf("time         window %.3f s, fft %.3f s, isosurface %.3f s", r.timings.window_seconds,
               r.timings.fft_seconds, r.isosurface.seconds);
+  if (r.simplify) std::printf(", simplification %.3f s", r.simplify->seconds);
+  if (!r.normals.empty()) std::printf(", normals %.3f s", r.normal_seconds);
+  std::printf("\n");
   if (r.isosurface.boundary_samples_clamped > 0) {
     std::printf("note         %zu samples on the frame boundary were inside; the surface was closed there\n",
                 r.isosurface.boundary_samples_clamped);
@@ -136,7 +158,7 @@ int reconstruct_and_write(const ModelBands& bands, const ReconstructOptions& opt
   if (original) {
     if (const int rc = print_comparison(r->mesh, *original, o); rc != 0) return rc;
   }
-  auto written = write_mesh(r->mesh, out);
+  auto written = write_mesh(r->mesh, r->normals, out);
   if (!written) return fail(written.error().message);
   std::printf("wrote        %s\n", out.c_str());
   return std::fflush(stdout) == 0 ? 0 : fail("cannot write output");
