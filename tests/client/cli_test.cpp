@@ -7,6 +7,11 @@
 #include <sys/socket.h>
 
 #include <algorithm>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <utility>
+#include <vector>
 #include <sstream>
 
 #include "chihat/bands/band_codec.hpp"
@@ -122,6 +127,37 @@ TEST_F(ClientCli, JsonLinesCarryTheFields) {
   std::size_t payload = 0;
   for (int b = 0; b <= 10; ++b) payload += encoded_size(BandEncoding::kQuantized16, band_size(b));
   EXPECT_EQ(lines[2]["payload_bytes"], payload);
+}
+
+// Levels are simplified by default (kept solids, fewer triangles than the isosurface) and
+// carry normals; --no-simplify writes the isosurface itself, --max-triangles caps the level.
+TEST_F(ClientCli, LevelsAreSimplifiedWithNormalsUnlessAsked) {
+  auto level = [&](std::vector<std::string> extra) {
+    test::TempDir out("chihat-client-cli-");
+    std::vector<std::string> args = {server_.url(), "knight-1k", "--bands", "0:10", "--json", "--levels", "10",
+                                     "--out", out.path().string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = run_client(args);
+    EXPECT_EQ(r.status, 0) << r.out;
+    const auto lines = json_lines(r.out);
+    EXPECT_EQ(lines.size(), 2u) << r.out;
+    const nlohmann::json j = lines.empty() ? nlohmann::json{} : lines[0];
+    std::ifstream in(j.value("file", std::string()), std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    auto solid = load_solid(j.value("file", std::string()));
+    EXPECT_TRUE(solid.ok()) << (solid ? "" : solid.error().message);
+    return std::make_pair(j, bytes);
+  };
+  const auto [simplified, with_normals] = level({});
+  const auto [plain, plain_bytes] = level({"--no-simplify", "--no-normals"});
+  const auto [capped, capped_bytes] = level({"--max-triangles", "600"});
+  ASSERT_TRUE(simplified.contains("triangles") && plain.contains("triangles") && capped.contains("triangles"));
+  EXPECT_EQ(plain["triangles"], plain["isosurface_triangles"]);
+  EXPECT_EQ(simplified["isosurface_triangles"], plain["triangles"]);
+  EXPECT_LT(simplified["triangles"].get<std::size_t>(), plain["triangles"].get<std::size_t>() / 2);
+  EXPECT_LE(capped["triangles"].get<std::size_t>(), 600u);
+  EXPECT_NE(with_normals.find("property double nx"), std::string::npos);
+  EXPECT_EQ(plain_bytes.find("property double nx"), std::string::npos);
 }
 
 TEST_F(ClientCli, UnknownModel) {
