@@ -56,7 +56,7 @@ struct ReconstructOptions {
   // After the isosurface: meshoptimizer's simplification, checked (simplify.hpp), its error in
   // grid spacings. Unset: the isosurface as extracted. The frontends (chihat-client, chihat-view,
   // the chihat tool) set it unless --no-simplify.
-  std::optional<SimplifyOptions> simplify;
+  std::optional<SimplifyOptions> simplify = std::nullopt;
   bool normals = true;           // Reconstruction::normals from the field's gradient
 };
 
