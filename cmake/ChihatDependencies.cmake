@@ -20,3 +20,7 @@ find_library(FFTW3_THREADS_LIBRARY NAMES fftw3_threads HINTS ${FFTW3_LIBRARY_DIR
 # hiredis 0.14 (libhiredis-dev): chihat-server --redis, replicas sharing a catalog and a band
 # store (server/store/). Optional: without it the server is built without --redis.
 pkg_check_modules(HIREDIS IMPORTED_TARGET hiredis)
+
+# meshoptimizer (libmeshoptimizer-dev, its CMake config): simplification of levels of detail
+# (common/recon/include/chihat/recon/simplify.hpp).
+find_package(meshoptimizer CONFIG REQUIRED)
