@@ -9,7 +9,6 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <mutex>
 #include <numeric>
 
 #include <tbb/blocked_range.h>
@@ -123,33 +122,44 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> find_crossings(const Triang
     if (i == 0 || entries[i].first != entries[i - 1].first) runs.push_back(i);
   }
   runs.push_back(entries.size());
-  // Cells are independent: tested in parallel; the pair reported is the smallest found, so the
-  // message does not depend on the schedule.
-  std::atomic<std::size_t> crossings{0};
-  std::mutex first_mutex;
-  std::pair<std::uint32_t, std::uint32_t> first_found{UINT32_MAX, UINT32_MAX};
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, runs.size() - 1), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t run = r.begin(); run != r.end() && crossings.load() < kMaxCountedCrossings; ++run) {
-      const std::size_t begin = runs[run], end = runs[run + 1];
-      for (std::size_t i = begin; i < end; ++i) {
-        const CellRange& ri = ranges[entries[i].second];
-        for (std::size_t j = i + 1; j < end; ++j) {
-          const CellRange& rj = ranges[entries[j].second];
-          // Only in the first cell the two share (their ranges' common low corner).
-          const std::uint64_t first = key(std::max(ri.lo[0], rj.lo[0]), std::max(ri.lo[1], rj.lo[1]),
-                                          std::max(ri.lo[2], rj.lo[2]));
-          if (first != entries[begin].first || !boxes_overlap(ri, rj)) continue;
-          const std::uint32_t s = entries[i].second, t = entries[j].second;
-          if (!triangles_cross(mesh, mesh.triangles[s], mesh.triangles[t])) continue;
-          ++crossings;
-          std::lock_guard lock(first_mutex);
-          first_found = std::min(first_found, std::make_pair(std::min(s, t), std::max(s, t)));
-        }
+  // The crossing pairs of one cell's run, in entry order; `on_pair` returns false to stop.
+  auto scan_run = [&](std::size_t run, auto&& on_pair) {
+    const std::size_t begin = runs[run], end = runs[run + 1];
+    for (std::size_t i = begin; i < end; ++i) {
+      const CellRange& ri = ranges[entries[i].second];
+      for (std::size_t j = i + 1; j < end; ++j) {
+        const CellRange& rj = ranges[entries[j].second];
+        // Only in the first cell the two share (their ranges' common low corner).
+        const std::uint64_t first = key(std::max(ri.lo[0], rj.lo[0]), std::max(ri.lo[1], rj.lo[1]),
+                                        std::max(ri.lo[2], rj.lo[2]));
+        if (first != entries[begin].first || !boxes_overlap(ri, rj)) continue;
+        const std::uint32_t s = entries[i].second, t = entries[j].second;
+        if (!triangles_cross(mesh, mesh.triangles[s], mesh.triangles[t])) continue;
+        if (!on_pair(s, t)) return false;
       }
     }
+    return true;
+  };
+  // Cells are independent: counted in parallel, stopping at kMaxCountedCrossings (a hostile mesh
+  // of overlapping triangles must not cost O(T²)).
+  std::atomic<std::size_t> crossings{0};
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, runs.size() - 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t run = r.begin(); run != r.end() && crossings.load() < kMaxCountedCrossings; ++run) {
+      scan_run(run, [&](std::uint32_t, std::uint32_t) { return ++crossings < kMaxCountedCrossings; });
+    }
   });
+  // The pair reported is the first in cell order, found sequentially: which pairs the capped
+  // parallel count met depends on the schedule, and the message must not (the fuzz property).
+  if (crossings.load() > 0) {
+    for (std::size_t run = 0; run + 1 < runs.size(); ++run) {
+      const bool going = scan_run(run, [&](std::uint32_t s, std::uint32_t t) {
+        found.emplace_back(std::min(s, t), std::max(s, t));
+        return false;
+      });
+      if (!going) break;
+    }
+  }
   count = std::min(crossings.load(), kMaxCountedCrossings);
-  if (count > 0) found.push_back(first_found);
   return found;
 }
 
