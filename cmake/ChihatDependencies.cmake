@@ -24,3 +24,7 @@ pkg_check_modules(HIREDIS IMPORTED_TARGET hiredis)
 # meshoptimizer (libmeshoptimizer-dev, its CMake config): simplification of levels of detail
 # (common/recon/include/chihat/recon/simplify.hpp).
 find_package(meshoptimizer CONFIG REQUIRED)
+
+# Draco (libdraco-dev 1.5.5, its CMake config): the exact last level of a stream (a model's mesh,
+# Draco-encoded) and the bytes-against-quality comparison (common/mesh/draco_codec.hpp).
+find_package(draco CONFIG REQUIRED)

@@ -27,6 +27,7 @@ add_executable(chihat_tests
   common/recon/reconstruction_test.cpp
   common/recon/lod_test.cpp
   common/mesh/mesh_distance_test.cpp
+  common/mesh/draco_codec_test.cpp
   common/bands/band_file_test.cpp
   common/recon/transfer_test.cpp
   common/tools/recon_tool_test.cpp

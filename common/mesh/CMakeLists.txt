@@ -18,5 +18,7 @@ chihat_core_library(mesh
   src/selection_text.cpp
   src/selection_closure.cpp
   src/content_hash.cpp
+  src/draco_codec.cpp
   PUBLIC chihat::base TBB::tbb
+  PRIVATE draco::draco
 )

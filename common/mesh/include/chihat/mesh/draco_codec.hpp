@@ -1,0 +1,37 @@
+#pragma once
+// Draco mesh compression (Google's libdraco, Debian's libdraco-dev 1.5.5) of a TriangleMesh:
+// the exact last level of a progressive stream and the comparison of docs/PERFORMANCE.md.
+//
+// Positions are either lossless (position_bits = 0: float64 attribute, every coordinate bit kept;
+// the decoded mesh has the same vertex coordinates and the same oriented triangles, with vertices
+// and triangles in Draco's own order) or quantized to `position_bits` bits per coordinate over the
+// mesh's bounding box (float32 attribute; error ≤ box extent / 2^bits per coordinate). Connectivity
+// is Edgebreaker, which keeps each triangle's orientation.
+// Units: those of the mesh. Ownership: results are owned by the caller. Thread safety: free
+// functions without shared state. Complexity: O(V + T) both ways.
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+
+#include "chihat/base/result.hpp"
+#include "chihat/mesh/mesh.hpp"
+#include "chihat/mesh/mesh_io.hpp"
+
+namespace chihat {
+
+struct DracoOptions {
+  int position_bits = 0;  // 0: lossless float64; 1..30: quantized float32
+  int speed = 5;          // Draco's encoding/decoding speed 0 (smallest) .. 10 (fastest)
+};
+
+// kInvalidArgument for bits or speed out of range, an empty mesh or indices out of range.
+Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options = {});
+
+// Decodes bytes that claim to be a Draco mesh; kParse naming `name` for anything else, for
+// counts over `limits` and for indices out of range. The bytes are untrusted.
+Result<TriangleMesh> decode_draco(std::span<const std::uint8_t> bytes, std::string_view name,
+                                  const MeshLimits& limits = {});
+
+}  // namespace chihat
