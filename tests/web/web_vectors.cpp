@@ -205,13 +205,18 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < std::min<std::size_t>(mesh.vertices.size(), 16); ++i) {
       first.push_back({mesh.vertices[i].x, mesh.vertices[i].y, mesh.vertices[i].z});
     }
+    json normals = json::array();
+    const std::vector<Vec3> field_normal = field_normals(*field, mesh);
+    for (std::size_t i = 0; i < std::min<std::size_t>(field_normal.size(), 64); ++i) {
+      normals.push_back({field_normal[i].x, field_normal[i].y, field_normal[i].z});
+    }
     json tri = json::array();
     for (std::size_t i = 0; i < std::min<std::size_t>(mesh.triangles.size(), 16); ++i) {
       tri.push_back({mesh.triangles[i][0], mesh.triangles[i][1], mesh.triangles[i][2]});
     }
     doc["recon"].push_back({{"band", c.band}, {"window", to_string(c.window)}, {"grid", field->n()},
                             {"field", name}, {"vertices", mesh.vertices.size()}, {"triangles", mesh.triangles.size()},
-                            {"first_vertices", first}, {"first_triangles", tri},
+                            {"first_vertices", first}, {"first_triangles", tri}, {"first_normals", normals},
                             {"seconds", timings.window_seconds + timings.fft_seconds}});
   }
   std::ofstream(out_dir / "vectors.json") << doc.dump();

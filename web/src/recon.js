@@ -266,10 +266,70 @@ export function extractIsosurface(field, iso = 0.5) {
   };
 }
 
-// A level ready to draw: float32 positions relative to `origin` (the frame centre, so that the
-// GPU keeps its precision) and unit area-weighted vertex normals, as the native LodMesh.
-export function renderableMesh(surface, origin) {
+// The field's gradient at p (mesh units⁻¹), as SampledField::gradient: central differences at
+// the samples (the grid wraps around: the field is periodic), trilinearly interpolated.
+export function fieldGradient(field, px, py, pz) {
+  const { n, data, origin, spacing } = field;
+  const ux = (px - origin[0]) / spacing, uy = (py - origin[1]) / spacing, uz = (pz - origin[2]) / spacing;
+  const fx = Math.floor(ux), fy = Math.floor(uy), fz = Math.floor(uz);
+  const tx = ux - fx, ty = uy - fy, tz = uz - fz;
+  const wrap = (i) => { const k = Math.trunc(i % n); return k < 0 ? k + n : k; };
+  const next = (i, d) => (i + d + n) % n;
+  const at = (x, y, z) => data[(z * n + y) * n + x];
+  const x0 = wrap(fx), y0 = wrap(fy), z0 = wrap(fz);
+  let gx = 0, gy = 0, gz = 0;
+  for (let c = 0; c < 8; ++c) {
+    const x = next(x0, c & 1), y = next(y0, (c >> 1) & 1), z = next(z0, (c >> 2) & 1);
+    const w = ((c & 1) ? tx : 1 - tx) * ((c & 2) ? ty : 1 - ty) * ((c & 4) ? tz : 1 - tz);
+    gx += w * (at(next(x, 1), y, z) - at(next(x, -1), y, z));
+    gy += w * (at(x, next(y, 1), z) - at(x, next(y, -1), z));
+    gz += w * (at(x, y, next(z, 1)) - at(x, y, next(z, -1)));
+  }
+  const s = 0.5 / spacing;
+  return [s * gx, s * gy, s * gz];
+}
+
+// Outward unit normals −∇χ/|∇χ| of the level set at each vertex, as reconstruct.hpp's
+// field_normals: smooth across triangles (the marching tetrahedra's own facets shade faceted);
+// where the gradient vanishes, the vertex's area-weighted triangle normal.
+export function fieldNormals(field, surface) {
   const { positions, indices } = surface;
+  const count = positions.length / 3;
+  const normals = new Float64Array(positions.length);
+  let degenerate = false;
+  for (let i = 0; i < count; ++i) {
+    const [gx, gy, gz] = fieldGradient(field, positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]);
+    const len = Math.hypot(gx, gy, gz);
+    if (len > 0 && Number.isFinite(len)) {
+      normals[3 * i] = -gx / len; normals[3 * i + 1] = -gy / len; normals[3 * i + 2] = -gz / len;
+    } else {
+      degenerate = true;
+    }
+  }
+  if (!degenerate) return normals;
+  const faces = new Float64Array(positions.length);
+  for (let t = 0; t < indices.length; t += 3) {
+    const a = 3 * indices[t], b = 3 * indices[t + 1], c = 3 * indices[t + 2];
+    const ux = positions[b] - positions[a], uy = positions[b + 1] - positions[a + 1], uz = positions[b + 2] - positions[a + 2];
+    const vx = positions[c] - positions[a], vy = positions[c + 1] - positions[a + 1], vz = positions[c + 2] - positions[a + 2];
+    // The unnormalized cross product weighs each face by twice its area.
+    const nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
+    for (const p of [a, b, c]) { faces[p] += nx; faces[p + 1] += ny; faces[p + 2] += nz; }
+  }
+  for (let i = 0; i < count; ++i) {
+    if (normals[3 * i] !== 0 || normals[3 * i + 1] !== 0 || normals[3 * i + 2] !== 0) continue;
+    const x = faces[3 * i], y = faces[3 * i + 1], z = faces[3 * i + 2];
+    const len = Math.hypot(x, y, z);
+    if (len > 0) { normals[3 * i] = x / len; normals[3 * i + 1] = y / len; normals[3 * i + 2] = z / len; }
+    else normals[3 * i + 2] = 1;
+  }
+  return normals;
+}
+
+// A level ready to draw: float32 positions relative to `origin` (the frame centre, so that the
+// GPU keeps its precision) and the field's unit normals, as the native viewer draws it.
+export function renderableMesh(surface, field, origin) {
+  const { positions } = surface;
   const count = positions.length / 3;
   const out = new Float32Array(positions.length);
   for (let i = 0; i < count; ++i) {
@@ -277,22 +337,7 @@ export function renderableMesh(surface, origin) {
     out[3 * i + 1] = positions[3 * i + 1] - origin[1];
     out[3 * i + 2] = positions[3 * i + 2] - origin[2];
   }
-  const acc = new Float64Array(positions.length);
-  for (let t = 0; t < indices.length; t += 3) {
-    const a = 3 * indices[t], b = 3 * indices[t + 1], c = 3 * indices[t + 2];
-    const ux = positions[b] - positions[a], uy = positions[b + 1] - positions[a + 1], uz = positions[b + 2] - positions[a + 2];
-    const vx = positions[c] - positions[a], vy = positions[c + 1] - positions[a + 1], vz = positions[c + 2] - positions[a + 2];
-    // The unnormalized cross product weighs each face by twice its area.
-    const nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
-    for (const p of [a, b, c]) { acc[p] += nx; acc[p + 1] += ny; acc[p + 2] += nz; }
-  }
-  const normals = new Float32Array(positions.length);
-  for (let i = 0; i < count; ++i) {
-    const x = acc[3 * i], y = acc[3 * i + 1], z = acc[3 * i + 2];
-    const len = Math.hypot(x, y, z) || 1;
-    normals[3 * i] = x / len; normals[3 * i + 1] = y / len; normals[3 * i + 2] = z / len;
-  }
-  return { positions: out, normals, indices: surface.indices };
+  return { positions: out, normals: Float32Array.from(fieldNormals(field, surface)), indices: surface.indices };
 }
 
 // Bands 0..band to a renderable level: field, isosurface, normals, with timings in seconds.
@@ -300,7 +345,7 @@ export function reconstructLevel(bands, frame, band, options = {}) {
   const field = sampleIndicator(bands, frame, band, options);
   const surface = extractIsosurface(field, options.iso ?? 0.5);
   const t0 = performance.now();
-  const mesh = renderableMesh(surface, frame.centre);
+  const mesh = renderableMesh(surface, field, frame.centre);
   return {
     band,
     grid: field.n,

@@ -5,7 +5,7 @@ import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
 import { fft } from '../src/fft.js';
-import { extractIsosurface, gridSizeForBand, reconstructLevel, sampleIndicator } from '../src/recon.js';
+import { extractIsosurface, fieldNormals, gridSizeForBand, reconstructLevel, sampleIndicator } from '../src/recon.js';
 import { field, vectors } from './vectors.js';
 
 const bands = vectors.bands.map((v) => Float64Array.from(v));
@@ -55,6 +55,14 @@ test('sampled indicator and isosurface match common/recon', () => {
       for (let a = 0; a < 3; ++a) assert.ok(Math.abs(surface.positions[3 * i + a] - p[a]) < 1e-9, `vertex ${i}`);
     });
     r.first_triangles.forEach((t, i) => assert.deepEqual(Array.from(surface.indices.slice(3 * i, 3 * i + 3)), t));
+    // The normals the viewer shades with: the field's gradient, as reconstruct.hpp's field_normals.
+    const normals = fieldNormals(js, surface);
+    assert.ok(r.first_normals.length > 16, `band ${r.band}: normals to compare`);
+    r.first_normals.forEach((nrm, i) => {
+      for (let a = 0; a < 3; ++a) {
+        assert.ok(Math.abs(normals[3 * i + a] - nrm[a]) < 1e-9, `band ${r.band} ${r.window}: normal ${i} axis ${a}: ${normals[3 * i + a]} vs ${nrm[a]}`);
+      }
+    });
   }
 });
 

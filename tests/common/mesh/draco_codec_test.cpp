@@ -62,7 +62,9 @@ TEST(DracoCodec, QuantizedPositionsStayWithinTheirBound) {
   for (const int bits : {8, 11, 14}) {
     auto bytes = encode_draco(mesh, {.position_bits = bits});
     ASSERT_TRUE(bytes.ok()) << bytes.error().message;
-    if (previous > 0) EXPECT_GT(bytes->size(), previous) << bits << " bits";  // more bits, more bytes
+    if (previous > 0) {
+      EXPECT_GT(bytes->size(), previous) << bits << " bits";  // more bits, more bytes
+    }
     previous = bytes->size();
     auto back = decode_draco(as_bytes(*bytes), "knight");
     ASSERT_TRUE(back.ok()) << back.error().message;
