@@ -36,17 +36,6 @@ Result<Selection> selection_parameter(const Service& service, const Target& targ
   return selection;
 }
 
-// Parses tolerance= (absent: the server's own) into a ModelSource::fill_tolerance.
-Result<double> tolerance_parameter(const Service& service, const Target& target) {
-  const std::string* text = query_value(target, "tolerance");
-  if (!text) return 0.0;
-  double requested = 0;
-  if (!text::parse_finite_double(*text, requested)) {
-    return make_error(ErrorCode::kInvalidArgument, "tolerance must be a number, e.g. 1e-8 (got " + text::quoted_excerpt(*text) + ")");
-  }
-  return service.fill_tolerance(requested);
-}
-
 // Index of k's representative within band_wavenumbers(band_of(k)): canonical order is
 // increasing |k|², then lexicographic.
 std::size_t index_in_band(const std::vector<Wavenumber>& ks, const Wavenumber& k) {
@@ -105,6 +94,16 @@ std::optional<Response> refuse_band_range(const Service& service, const Request&
 }
 
 }  // namespace
+
+Result<double> tolerance_parameter(const Service& service, const Target& target) {
+  const std::string* text = query_value(target, "tolerance");
+  if (!text) return 0.0;
+  double requested = 0;
+  if (!text::parse_finite_double(*text, requested)) {
+    return make_error(ErrorCode::kInvalidArgument, "tolerance must be a number, e.g. 1e-8 (got " + text::quoted_excerpt(*text) + ")");
+  }
+  return service.fill_tolerance(requested);
+}
 
 std::optional<Response> get_bands(Service& service, const Request& request, const Target& target,
                                   const ModelPtr& model, const RequestContext& context, Pass pass) {

@@ -23,6 +23,10 @@ Response get_model(Service& service, const Request& request, const Target& targe
 // returning nullopt where it would compute.
 enum class Pass { kCompute, kStoreOnly };
 
+// tolerance= of an endpoint that may fill bands with the full-spectrum engine (absent: 0, the
+// server's own) as a ModelSource::fill_tolerance, checked by Service::fill_tolerance. O(1).
+Result<double> tolerance_parameter(const Service& service, const Target& target);
+
 // http_bands.cpp: GET /v1/models/{id}/bands (O(values), computing missing bands; a request whose
 // client is gone stops between bands) and /coefficient (O(T) on a cache miss). Under kCompute
 // the answer is always there.

@@ -18,15 +18,18 @@ namespace chihat::server::api {
 
 namespace {
 
-// Bands 0..to of a whole model, from the cache (computed on a miss), as reconstruction input.
-Result<ModelBands> model_bands(Service& service, const Model& model, int to) {
-  ModelBands out{model.source.frame, {}};
+// Bands 0..to of a whole model, from the cache (computed on a miss), as reconstruction input;
+// full-spectrum fills within fill_tolerance (0: the server's own).
+Result<ModelBands> model_bands(Service& service, const Model& model, int to, double fill_tolerance) {
+  ModelSource source = model.source;
+  source.fill_tolerance = fill_tolerance;
+  ModelBands out{source.frame, {}};
   out.bands.reserve(static_cast<std::size_t>(to + 1));
-  auto plan = service.plan(model, model.source, 0, to);
+  auto plan = service.plan(model, source, 0, to);
   if (!plan) return plan.error();
   for (int b = 0; b <= to; ++b) {
     if (!service.ready()) return make_error(ErrorCode::kInternal, "server is shutting down");
-    auto band = service.band(model, model.source, b, plan->step_for(b));
+    auto band = service.band(model, source, b, plan->step_for(b));
     if (!band) return band.error();
     out.bands.push_back((*band)->values);
   }
@@ -53,11 +56,11 @@ Result<MeshFormat> reconstruction_format(const std::string* text) {
 
 }  // namespace
 
-// GET /v1/models/{id}/filtered?cutoff=B[&window=lanczos|gaussian|none][&format=ply|obj]: the
-// low-pass filtered solid (bands 0..B, windowed, reconstructed). Its bytes depend only on the
-// content and the parameters, so it carries a strong ETag like the bands.
+// GET /v1/models/{id}/filtered?cutoff=B[&window=lanczos|gaussian|none][&format=ply|obj]
+// [&tolerance=T]: the low-pass filtered solid (bands 0..B, windowed, reconstructed). Its bytes
+// depend only on the content and the parameters, so it carries a strong ETag like the bands.
 Response get_filtered(Service& service, const Request& request, const Target& target, const ModelPtr& model) {
-  if (auto refused = refuse_unknown_parameters(service, request, target, {"cutoff", "window", "format"})) {
+  if (auto refused = refuse_unknown_parameters(service, request, target, {"cutoff", "window", "format", "tolerance"})) {
     return std::move(*refused);
   }
   int cutoff = -1;
@@ -80,13 +83,18 @@ Response get_filtered(Service& service, const Request& request, const Target& ta
   }
   auto format = reconstruction_format(query_value(target, "format"));
   if (!format) return from_error(service, request, format.error());
-  const std::string etag = strong_etag("chihat-http-filtered v1 " + model_key(model->source).text() +
+  auto tolerance = tolerance_parameter(service, target);
+  if (!tolerance) return from_error(service, request, tolerance.error());
+  // The key text names a looser tolerance (ModelKey::fill_tolerance), so the ETag tells the two apart.
+  ModelSource keyed = model->source;
+  keyed.fill_tolerance = *tolerance;
+  const std::string etag = strong_etag("chihat-http-filtered v1 " + model_key(keyed).text() +
                                        " cutoff=" + std::to_string(cutoff) + " window=" + to_string(options.window) +
                                        " format=" + to_string(*format));
   if (etag_matches(header_field(request, http::field::if_none_match), etag)) {
     return not_modified(service, request, {{http::field::etag, etag}});
   }
-  auto bands = model_bands(service, *model, cutoff);
+  auto bands = model_bands(service, *model, cutoff, *tolerance);
   if (!bands) return from_error(service, request, bands.error());
   auto lod = reconstruct(*bands, options);
   if (!lod) return from_error(service, request, lod.error());
@@ -98,7 +106,7 @@ Response get_filtered(Service& service, const Request& request, const Target& ta
 }
 
 // POST /v1/transfer with {"source": id, "target": id, "from_band": B0, "to_band": B1, "gain": G,
-// "window": …, "format": "ply"|"obj"}: the target's bands plus G times the source's bands
+// "window": …, "format": "ply"|"obj", "tolerance": T}: the target's bands plus G times the source's bands
 // B0..B1 (each in its own frame: the source scaled into the target's cube), reconstructed.
 Response post_transfer(Service& service, const Request& request) {
   const json doc = json::parse(request.body(), nullptr, /*allow_exceptions=*/false);
@@ -110,7 +118,7 @@ Response post_transfer(Service& service, const Request& request) {
   for (const auto& item : doc.items()) {
     // A named reference, not a structured binding: clang 14 (the fuzz build) cannot capture those.
     const std::string& key = item.key();
-    static const char* const kKnown[] = {"source", "target", "from_band", "to_band", "gain", "window", "format"};
+    static const char* const kKnown[] = {"source", "target", "from_band", "to_band", "gain", "window", "format", "tolerance"};
     if (std::find_if(std::begin(kKnown), std::end(kKnown), [&](const char* k) { return key == k; }) ==
         std::end(kKnown)) {
       return bad("unknown field '" + key.substr(0, 32) + "'");
@@ -139,6 +147,15 @@ Response post_transfer(Service& service, const Request& request) {
     if (!doc["gain"].is_number() || !std::isfinite(doc["gain"].get<double>())) return bad("gain must be a number");
     gain = doc["gain"].get<double>();
   }
+  double tolerance = 0;
+  if (doc.contains("tolerance")) {
+    if (!doc["tolerance"].is_number() || !std::isfinite(doc["tolerance"].get<double>())) {
+      return bad("tolerance must be a number, e.g. 1e-8");
+    }
+    auto checked = service.fill_tolerance(doc["tolerance"].get<double>());
+    if (!checked) return from_error(service, request, checked.error());
+    tolerance = *checked;
+  }
   ReconstructOptions options;
   options.band = to_band;
   if (doc.contains("window")) {
@@ -156,9 +173,9 @@ Response post_transfer(Service& service, const Request& request) {
     return error_response(service, request, http::status::not_found, error_code::kNotFound,
                           "transfer: no model '" + (source ? doc["target"] : doc["source"]).get<std::string>() + "'");
   }
-  auto source_bands = model_bands(service, *source, to_band);
+  auto source_bands = model_bands(service, *source, to_band, tolerance);
   if (!source_bands) return from_error(service, request, source_bands.error());
-  auto target_bands = model_bands(service, *target_model, to_band);
+  auto target_bands = model_bands(service, *target_model, to_band, tolerance);
   if (!target_bands) return from_error(service, request, target_bands.error());
   auto combined = transfer_bands(*target_bands, *source_bands, from_band, to_band, gain);
   if (!combined) return from_error(service, request, combined.error());

@@ -720,6 +720,17 @@ TEST_F(CoreTest, FilteredModelIsTheReconstructionAtTheCutoff) {
   expect_error(get("/v1/models/icosphere2/filtered?cutoff=4&format=stl"), http::status::bad_request, "invalid_argument");
   expect_error(get("/v1/models/icosphere2/filtered?cutoff=4&window=boxcar"), http::status::bad_request, "invalid_argument");
   expect_error(get("/v1/models/nosuch/filtered?cutoff=4"), http::status::not_found, "not_found");
+  // A looser fill tolerance is its own resource (its own ETag); the server's own is the plain one.
+  const Response loose = get("/v1/models/icosphere2/filtered?cutoff=8&format=ply&tolerance=1e-8");
+  ASSERT_EQ(loose.result(), http::status::ok) << loose.body();
+  EXPECT_NE(loose[http::field::etag], r[http::field::etag]);
+  EXPECT_TRUE(make_solid(*parse_mesh(loose.body(), MeshFormat::kPly, "loose"), "loose").ok());
+  EXPECT_EQ(get("/v1/models/icosphere2/filtered?cutoff=8&format=ply&tolerance=0")[http::field::etag],
+            r[http::field::etag]);
+  expect_error(get("/v1/models/icosphere2/filtered?cutoff=8&tolerance=1e-3"), http::status::bad_request,
+               "invalid_argument");
+  expect_error(get("/v1/models/icosphere2/filtered?cutoff=8&tolerance=x"), http::status::bad_request,
+               "invalid_argument");
 }
 
 TEST_F(CoreTest, TransferAddsTheSourceBandsToTheTarget) {
@@ -736,6 +747,12 @@ TEST_F(CoreTest, TransferAddsTheSourceBandsToTheTarget) {
   ASSERT_EQ(some.result(), http::status::ok) << some.body();
   EXPECT_NE(some.body(), own.body());
   EXPECT_TRUE(parse_mesh(some.body(), MeshFormat::kObj, "transfer").ok());
+  const Response loose = post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "to_band": 6, "gain": 1, "tolerance": 1e-8})");
+  ASSERT_EQ(loose.result(), http::status::ok) << loose.body();
+  expect_error(post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "tolerance": 1e-2})"),
+               http::status::bad_request, "invalid_argument");
+  expect_error(post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "tolerance": "tight"})"),
+               http::status::bad_request, "invalid_argument");
   expect_error(post("not json"), http::status::bad_request, "invalid_argument");
   expect_error(post(R"({"source": "unit-cube", "target": "icosphere2", "from_band": 2, "colour": 1})"),
                http::status::bad_request, "invalid_argument");
