@@ -55,7 +55,7 @@ add_library(chihat_viewer_core STATIC lod.cpp sources.cpp camera.cpp)
 target_include_directories(chihat_viewer_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(chihat_viewer_core PUBLIC chihat::client_core chihat::common glm::glm PRIVATE chihat::warnings)
 
-add_executable(chihat-view main.cpp app.cpp app_source.cpp app_window.cpp app_panel.cpp render.cpp)
+add_executable(chihat-view main.cpp app.cpp app_source.cpp app_window.cpp app_panel.cpp app_tour.cpp render.cpp)
 target_link_libraries(chihat-view PRIVATE chihat_viewer_core glfw OpenGL::GL PkgConfig::IMGUI PkgConfig::STB
                                           CLI11::CLI11 chihat::warnings)
 install(TARGETS chihat-view RUNTIME DESTINATION bin)

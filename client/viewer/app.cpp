@@ -88,6 +88,7 @@ void App::update_lod() {
   if (next && next != shown_ && next->generation == source_->generation()) {
     lod_gpu_->upload(*next);
     shown_ = next;
+    if (opt_.tour > 0) tour_level_shown();
   }
 }
 
@@ -131,6 +132,9 @@ void App::update_view_dependent() {
   Result<std::uint64_t> g = network_->request(view_selection(static_cast<float>(w) / static_cast<float>(std::max(h, 1))));
   request_status_ = g ? "requested stream " + std::to_string(*g) : "request refused: " + g.error().message;
   if (g) view_generation_ = *g;
+  if (g && opt_.tour > 0) {
+    tour_streams_.push_back({*g, std::chrono::duration<double>(now - tour_start_).count()});
+  }
   requested_mode_ = mode_;
   requested_camera_ = camera_;
   requested_box_ = box_;
@@ -212,6 +216,8 @@ int App::screenshot_step() {
 int App::run() {
   if (int rc = open_source(); rc != 0) return rc;
   if (opt_.screenshot.empty() && opt_.at_band >= 0) return fail("--at-band needs --screenshot", kExitUsage);
+  if (!(opt_.tour >= 0)) return fail("--tour: seconds must be >= 0", kExitUsage);
+  if (opt_.tour > 0 && !opt_.screenshot.empty()) return fail("--tour and --screenshot exclude each other", kExitUsage);
   if (int rc = open_window(); rc != 0) {
     shutdown();
     return rc;
@@ -219,6 +225,7 @@ int App::run() {
   if (mesh_source_) mesh_source_->start();
   glfwGetCursorPos(window_, &last_x_, &last_y_);
   auto previous = Clock::now();
+  tour_start_ = previous;
   int status = -1;
   while (status < 0) {
     if (opt_.screenshot.empty() && glfwWindowShouldClose(window_)) {
@@ -226,9 +233,21 @@ int App::run() {
       break;
     }
     // Redraw at the display rate while something moves; otherwise wake for input or every
-    // 50 ms to pick up new bands and levels.
-    glfwWaitEventsTimeout(0.05);
+    // 50 ms to pick up new bands and levels. A tour draws continuously: its frame times are
+    // what it measures.
+    if (opt_.tour > 0) {
+      glfwPollEvents();
+    } else {
+      glfwWaitEventsTimeout(0.05);
+    }
     const auto now = Clock::now();
+    if (opt_.tour > 0) {
+      tour_frame(std::chrono::duration<double>(now - previous).count());
+      if (std::chrono::duration<double>(now - tour_start_).count() >= opt_.tour) {
+        status = tour_report();
+        break;
+      }
+    }
     const float dt = std::min(std::chrono::duration<float>(now - previous).count(), 0.1f);
     previous = now;
     frame_camera();
@@ -244,6 +263,7 @@ int App::run() {
       ImGui::NewFrame();
     }
     handle_input(dt);
+    if (opt_.tour > 0 && camera_framed_) tour_move(dt);
     update_view_dependent();
     int w = 1, h = 1;
     glfwGetFramebufferSize(window_, &w, &h);

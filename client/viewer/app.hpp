@@ -6,7 +6,9 @@
 //   app_window.cpp  the GLFW window, the ImGui context, mouse and keyboard input, shutdown;
 //   app_panel.cpp   the ImGui panel;
 //   app.cpp         the main loop: levels of detail, the view-dependent stream, drawing and the
-//                   screenshot mode.
+//                   screenshot mode;
+//   app_tour.cpp    the tour mode (--tour): the camera orbits by itself and the frame times and
+//                   each stream's time to its first level are printed.
 //
 // Ownership: App owns its band source, LodWorker, window and GL objects. Thread safety: App is
 // used by the GUI thread only (GLFW and OpenGL require it); the sources and the LodWorker do
@@ -18,6 +20,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "camera.hpp"
 #include "chihat/client/stream_client.hpp"
@@ -56,6 +59,7 @@ struct Options {
   std::string box;  // fractions of the bounding box: x0,y0,z0,x1,y1,z1
   bool no_simplify = false;
   std::size_t max_triangles = 0;
+  double tour = 0;  // seconds; > 0: orbit by itself this long, print the figures, exit
 };
 
 // Prints "chihat-view: MESSAGE" to stderr and returns `code`, for `return fail(...)`.
@@ -89,6 +93,10 @@ class App {
   void draw_scene(int width, int height, float aspect);
   void draw_panel();
   int screenshot_step();
+  void tour_move(float dt);
+  void tour_frame(double frame_seconds);
+  void tour_level_shown();
+  int tour_report() const;
   void shutdown();
   int last_requested_band() const;
   Selection view_selection(float aspect) const;
@@ -134,6 +142,18 @@ class App {
   float settle_seconds_ = 0.6f;
   std::string request_status_;
   std::uint64_t view_generation_ = 0;  // the stream requested for the current mode (0: the first)
+
+  // Tour state (--tour): every frame's time and, per stream requested, when it was requested and
+  // when its first level and its levels were shown (seconds since the start).
+  struct TourStream {
+    std::uint64_t generation = 0;
+    double requested = 0, first_level = -1;
+    int levels = 0, last_band = -1;
+  };
+  std::vector<double> tour_frame_seconds_;
+  std::vector<TourStream> tour_streams_;
+  double tour_clock_ = 0;  // seconds into the tour's orbit cycle
+  Clock::time_point tour_start_ = Clock::now();
 
   // Screenshot state.
   Clock::time_point start_ = Clock::now();

@@ -213,6 +213,38 @@ TEST(ViewerScreenshot, ViewDependentStreamsCarryASelection) {
   EXPECT_GT(foreground_share(images["box"]), 0.02);
 }
 
+// The tour (--tour): the camera orbits by itself in frustum mode, each settled view requests a
+// new stream, and the summary line counts the frames drawn, the streams and the levels shown.
+TEST(ViewerTour, OrbitsRequestsViewsAndReportsFrameTimes) {
+  ServerProcess server;
+  ASSERT_GT(server.port(), 0) << "chihat-server did not print its port";
+  const ProcessResult r = run_process(under_xvfb({server.url(), "spot-6k", "--bands", "0:6", "--size", "200x150",
+                                                  "--zoom", "0.45", "--view-mode", "frustum", "--tour", "10"}),
+                                      60s);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  unsigned long frames = 0, streams = 0, shown = 0;
+  int levels = 0;
+  double p50 = 0, p95 = 0, p99 = 0, worst = 0;
+  const std::size_t at = r.output.find("tour: ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  ASSERT_EQ(std::sscanf(r.output.c_str() + at,
+                        "tour: %*f s, %lu frames: frame time p50 %lf ms, p95 %lf ms, p99 %lf ms, max %lf ms; %lu streams, "
+                        "%lu showed a level: first level p50 %*f s, max %*f s after the request; %d levels shown",
+                        &frames, &p50, &p95, &p99, &worst, &streams, &shown, &levels),
+            8)
+      << r.output;
+  EXPECT_GT(frames, 20u) << "drawn continuously for 9 s";
+  EXPECT_LE(p50, p95);
+  EXPECT_LE(p95, worst);
+  // 10 s is three turns of the cycle (3 s each): the first stream and at least two views.
+  EXPECT_GE(streams, 3u) << r.output;
+  EXPECT_GE(shown, 2u) << r.output;
+  EXPECT_GE(levels, static_cast<int>(shown)) << r.output;
+  const ProcessResult both = run_process(under_xvfb({server.url(), "spot-6k", "--tour", "2", "--screenshot", "x.png"}), 60s);
+  EXPECT_EQ(both.exit_code, 2) << both.output;
+  EXPECT_NE(both.output.find("--tour and --screenshot exclude each other"), std::string::npos) << both.output;
+}
+
 TEST(ViewerScreenshot, OfflineMeshWithOverlay) {
   TempDir out;
   const fs::path plain = out.path() / "mesh.png", overlay = out.path() / "overlay.png";
