@@ -60,6 +60,7 @@ struct Options {
   bool no_simplify = false;
   std::size_t max_triangles = 0;
   double tour = 0;  // seconds; > 0: orbit by itself this long, print the figures, exit
+  double tolerance = 0;  // of the server's full-spectrum bands, relative to V/L³; 0: the server's own
 };
 
 // Prints "chihat-view: MESSAGE" to stderr and returns `code`, for `return fail(...)`.

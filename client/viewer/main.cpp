@@ -40,6 +40,10 @@ int main(int argc, char** argv) {
   app.add_option("--box", o.box, "the box of --view-mode box as fractions of the bounding box: x0,y0,z0,x1,y1,z1");
   app.add_flag("--no-simplify", o.no_simplify, "show each level's isosurface as extracted (no simplification)");
   app.add_option("--max-triangles", o.max_triangles, "simplify each level further, to at most N triangles (0: no cap)");
+  app.add_option("--tolerance", o.tolerance,
+                 "error of the server's full-spectrum bands, relative to V/L^3 (0: the server's own, 1e-12; up to "
+                 "1e-4: faster cold bands; float32 shows ~6e-8)")
+      ->check(CLI::Range(0.0, 1e-4));
   app.add_option("--tour", o.tour,
                  "orbit by itself for S seconds (turn 0.6 s, hold 2.4 s), drawing continuously, then print the "
                  "frame times and each stream's time to its first level and exit (with --view-mode frustum: "

@@ -27,6 +27,7 @@ const state = {
   streamId: 0,        // the open stream (0: none); continuation streams keep the generation
   streamOpen: false,
   requestedLast: -1,  // the last band asked for in this generation
+  tolerance: 0,       // StreamRequest.tolerance (?tolerance=); 0: the server's own
   received: [],       // bands of this generation received
   bytes: 0,
   requestedAt: 0,     // performance.now() of the generation's first request
@@ -162,6 +163,7 @@ function requestBands(first, last) {
     encoding: state.encoding,
   };
   if (state.selection) request.selection = state.selection;
+  if (state.tolerance > 0) request.tolerance = state.tolerance;
   state.requests.push(JSON.parse(JSON.stringify(request)));
   send({ streamRequest: request });
   state.streamOpen = true;
@@ -363,6 +365,10 @@ async function showViewer(id) {
   const q = new URLSearchParams(location.search);
   mode = q.get('mode') === 'frustum' ? 'frustum' : 'whole';
   state.encoding = ENCODINGS[q.get('enc')] ?? 0;
+  // tolerance=T: the server's full-spectrum bands within T·V/L³ (its own when absent); the
+  // server refuses values outside its bounds with an error the page shows.
+  state.tolerance = q.has('tolerance') ? Number(q.get('tolerance')) : 0;
+  if (!Number.isFinite(state.tolerance)) throw new Error(`tolerance must be a number, got '${q.get('tolerance')}'`);
   try {
     state.model = await fetchJson(`/v1/models/${encodeURIComponent(id)}`);
   } catch (e) {
