@@ -19,6 +19,10 @@ chihat_bench_program(exact_bench SOURCES exact_bench.cpp LINK chihat::common)
 chihat_bench_program(band_bytes SOURCES band_bytes.cpp LINK chihat::common)
 chihat_bench_program(cache_bench SOURCES cache_bench.cpp LINK chihat::common chihat::test_support)
 chihat_bench_program(recon_bench SOURCES recon_bench.cpp LINK chihat::common)
+# Bytes against distance to the original per level: chihat's bands (float32, quantized16, with
+# their Band-message framing) against Draco and meshoptimizer + Draco (docs/PERFORMANCE.md).
+chihat_bench_program(bytes_quality SOURCES bytes_quality.cpp
+                     LINK chihat::common chihat::wire meshoptimizer::meshoptimizer)
 
 # The figures of docs/reconstruction.md (docs/make_figures.sh); PNG through stb_image_write, as
 # the viewer writes its screenshots.
