@@ -46,7 +46,7 @@ struct Args {
   std::string model;
   std::string bands = "0:32";
   std::string selection = "all";
-  std::string encoding = "float32";
+  std::string encoding = "quantized16";  // same levels as float32 at half the bytes: docs/PERFORMANCE.md
   std::string out;
   bool json = false;
   int reconnect = 0;
@@ -92,7 +92,7 @@ void add_options(CLI::App& app, Args& a) {
                  "all | indices:a..b,c | box:x0,y0,z0,x1,y1,z1 | sphere:cx,cy,cz,r | "
                  "frustum:eye(3),dir(3),up(3),fov,aspect,near,far[,front=0|1]")
       ->capture_default_str();
-  app.add_option("--encoding", a.encoding, "Band encoding on the wire")
+  app.add_option("--encoding", a.encoding, "Band encoding on the wire (quantized16: float32's levels at half the bytes)")
       ->check(CLI::IsMember({"float64", "float32", "quantized16"}))
       ->capture_default_str();
   app.add_option("--out", a.out, "Directory for the level files MODEL-bBBB.EXT (created; none: not written)");

@@ -41,7 +41,7 @@ struct Options {
   std::string url, model;
   std::string mesh_file, bands_file, original_file;
   std::string bands;  // A:B
-  std::string encoding = "float32";
+  std::string encoding = "quantized16";  // same levels as float32 at half the bytes: docs/PERFORMANCE.md
   std::string selection;
   std::string window = "lanczos";
   std::string screenshot;

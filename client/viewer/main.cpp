@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   app.add_option("--mesh", o.mesh_file, "view a mesh file offline (bands computed here)");
   app.add_option("--bands-file", o.bands_file, "view a band file offline");
   app.add_option("--bands", o.bands, "band range A:B (default 0:24 streamed, 0:16 for --mesh)");
-  app.add_option("--encoding", o.encoding, "float32 (default), float64 or quantized16");
+  app.add_option("--encoding", o.encoding, "quantized16 (default: float32's levels at half the bytes), float32 or float64");
   app.add_option("--selection", o.selection, "initial selection (all, box:..., frustum:..., see docs/server.md)");
   app.add_option("--original", o.original_file, "original mesh for the overlay (--mesh: the mesh itself)");
   app.add_flag("--overlay", o.overlay, "start with the original mesh overlay shown");

@@ -98,8 +98,9 @@ TEST_F(ClientCli, WritesClosedLevelsAndPrintsOneLinePerLevel) {
 
 TEST_F(ClientCli, JsonLinesCarryTheFields) {
   test::TempDir out("chihat-client-cli-");
-  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:10", "--encoding", "quantized16", "--json",
-                             "--format", "obj", "--levels", "3,10", "--out", out.path().string()});
+  // No --encoding: the default is quantized16, which payload_bytes below counts.
+  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:10", "--json", "--format", "obj",
+                             "--levels", "3,10", "--out", out.path().string()});
   ASSERT_EQ(r.status, 0) << r.out;
   const auto lines = json_lines(r.out);
   ASSERT_EQ(lines.size(), 3u) << r.out;

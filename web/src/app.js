@@ -362,7 +362,8 @@ async function showViewer(id) {
   state.modelId = id;
   const q = new URLSearchParams(location.search);
   mode = q.get('mode') === 'frustum' ? 'frustum' : 'whole';
-  state.encoding = ENCODINGS[q.get('enc')] ?? 0;
+  // quantized16 unless asked: float32's levels at half the bytes (docs/PERFORMANCE.md).
+  state.encoding = ENCODINGS[q.get('enc')] ?? ENCODINGS.quantized16;
   try {
     state.model = await fetchJson(`/v1/models/${encodeURIComponent(id)}`);
   } catch (e) {

@@ -137,6 +137,7 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
   // Raising the band kept bands 0..4: the open stream was extended (UpdateStreamRange), or, once
   // it had ended, a continuation asked for bands 5..10 only.
   const requests = await page.evaluate(() => window.chihatViewer.requests());
+  assert.equal(requests[0].encoding, 3, 'quantized16 unless ?enc= names another');
   assert.equal(requests[0].firstBand ?? 0, 0);
   assert.equal(requests[0].lastBand, 4);
   assert.ok(requests.length <= 2, JSON.stringify(requests));
@@ -157,12 +158,13 @@ test('raising the band while the stream is open extends it (UpdateStreamRange)',
   const { child, url } = await startServer(undefined, ['--max-stream-rate', '16384']);
   try {
     const page = await newPage();
-    await page.goto(`${url}/view/spot-6k?band=12`);
+    await page.goto(`${url}/view/spot-6k?band=12&enc=float32`);
     await page.waitForFunction(() => window.chihatViewer.figures().bands >= 2);
     await page.evaluate(() => window.chihatViewer.setBand(16));
     await waitForBand(page, 16);
     const requests = await page.evaluate(() => window.chihatViewer.requests());
     assert.equal(requests.length, 1, `one stream, extended: ${JSON.stringify(requests)}`);
+    assert.equal(requests[0].encoding, 2, '?enc=float32 asks for float32');
     assert.equal((await page.evaluate(() => window.chihatViewer.figures())).bands, 17);
     assert.deepEqual(page.problems, []);
     await page.close();
