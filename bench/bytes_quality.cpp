@@ -3,7 +3,7 @@
 // mesh (docs/PERFORMANCE.md, "Bytes against quality").
 //
 //   bytes_quality [--mesh FILE]... [--bands 1,2,3,4,6,8,12,16,24,32,48] [--draco-bits 4,...,14]
-//                 [--ratios 0.5,...,0.002] [--simplify-bits 10,12] [--targets 0.1,...,0.002]
+//                 [--ratios 0.5,...,0.0001] [--simplify-bits 10,12] [--targets 0.1,...,0.002]
 //                 [--mean-targets 0.01,...,0.0005] [--svg FILE] [--svg-mean FILE] [--samples N]
 //                 [--no-unsimplified]
 //
@@ -35,6 +35,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <span>
 #include <string>
@@ -101,7 +102,7 @@ struct Flags {
   std::vector<std::string> meshes;
   std::vector<int> bands{1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48};
   std::vector<int> draco_bits{4, 5, 6, 7, 8, 9, 10, 11, 12, 14};
-  std::vector<double> ratios{0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002};
+  std::vector<double> ratios{0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001, 0.0005, 0.0002, 0.0001};
   std::vector<int> simplify_bits{10, 12};
   std::vector<double> targets{0.1, 0.05, 0.02, 0.01, 0.005, 0.002};
   std::vector<double> mean_targets{0.01, 0.005, 0.002, 0.001, 0.0005};
@@ -261,7 +262,7 @@ std::string ratio_text(const MeshResult& mesh, const char* a, const char* b, dou
   if (!x || !y) return "—";
   char s[48];
   const double r = *x / *y;
-  std::snprintf(s, sizeof s, r >= 10 ? "%.0f×" : "%.2f×", r);
+  std::snprintf(s, sizeof s, r >= 10 ? "%.0f×" : r >= 0.1 ? "%.2f×" : "%.3f×", r);
   // A bound on the numerator makes the ratio an upper bound; on the denominator, a lower one.
   if (bound_a && bound_b) return std::string("(").append(s).append(", both bounds)");
   return std::string(bound_a ? "≤ " : bound_b ? "≥ " : "").append(s);
@@ -286,7 +287,7 @@ constexpr const char* kNeededHeader =
 
 // The bytes-needed table of one mesh for one distance.
 void print_needed(const MeshResult& m, double Point::*metric, const char* metric_name, const std::vector<double>& targets) {
-  std::printf("\nBytes needed for a %s (Pareto fronts, log-log interpolation; meshopt + Draco over every ratio and bit "
+  std::printf("\nBytes needed for a %s distance (Pareto fronts, log-log interpolation; meshopt + Draco over every ratio and bit "
               "depth; \"solids\": those that are closed solids; \"chain\": with every coarser level's bytes):\n\n"
               "| %s | chihat float32 |%s\n|---|---|---|---|---|---|---|---|---|---|\n",
               metric_name, metric_name, kNeededHeader);
@@ -421,7 +422,9 @@ std::optional<MeshResult> run_mesh(const std::string& path, const Flags& f) {
   std::vector<Row> rows;  // one per ratio; by_bits[i].points[r] is row r at bit depth i
   for (const double ratio : f.ratios) {
     const TriangleMesh reduced = meshopt_simplified(original, ratio);
-    if (reduced.triangles.empty()) continue;
+    // Ratios run from fine to coarse; where the simplifier can go no further (a small mesh at
+    // its smallest ratios) the output repeats and is measured once, so no chain counts it twice.
+    if (reduced.triangles.empty() || (!rows.empty() && reduced.triangles.size() == rows.back().triangles)) continue;
     std::string solid_text;
     for (std::size_t i = 0; i < f.simplify_bits.size(); ++i) {
       auto encoded = encode_draco(reduced, {.position_bits = f.simplify_bits[i], .speed = f.draco_speed});
@@ -454,7 +457,7 @@ std::optional<MeshResult> run_mesh(const std::string& path, const Flags& f) {
   for (Series& s : by_bits) result.series.push_back(std::move(s));
   for (Series* s : {&meshopt, &solids, &chain}) result.series.push_back(std::move(*s));
   print_needed(result, &Point::hausdorff, "Hausdorff", f.targets);
-  print_needed(result, &Point::mean, "mean distance", f.mean_targets);
+  print_needed(result, &Point::mean, "mean", f.mean_targets);
   std::printf("\n%s: %.1f s in all\n", name.c_str(), seconds_since(start));
   std::fflush(stdout);
   return result;
@@ -653,6 +656,7 @@ int main(int argc, char** argv) {
     }
   }
   std::sort(f.bands.begin(), f.bands.end());
+  std::sort(f.ratios.begin(), f.ratios.end(), std::greater<>());
   f.bands.erase(std::unique(f.bands.begin(), f.bands.end()), f.bands.end());
   if (f.meshes.empty()) {
     const std::filesystem::path shared = std::filesystem::path(CHIHAT_SOURCE_DIR) / ".." / "shared" / "meshes";
