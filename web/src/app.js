@@ -364,7 +364,8 @@ async function showViewer(id) {
   state.modelId = id;
   const q = new URLSearchParams(location.search);
   mode = q.get('mode') === 'frustum' ? 'frustum' : 'whole';
-  state.encoding = ENCODINGS[q.get('enc')] ?? 0;
+  // quantized16 unless asked: float32's levels at half the bytes (docs/PERFORMANCE.md).
+  state.encoding = ENCODINGS[q.get('enc')] ?? ENCODINGS.quantized16;
   // tolerance=T: the server's full-spectrum bands within T·V/L³ (its own when absent); the
   // server refuses values outside its bounds with an error the page shows.
   state.tolerance = q.has('tolerance') ? Number(q.get('tolerance')) : 0;
