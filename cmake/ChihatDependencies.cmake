@@ -5,6 +5,9 @@ find_package(OpenMesh REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 # Header-only: SHA-1 for content hashes and cache checksums (boost/uuid/detail/sha1.hpp).
 find_package(Boost 1.81 REQUIRED)
+# OpenSSL 3 (libssl-dev; libcrypto only): HMAC-SHA-256 of keyed band files (chihat/base/hmac.hpp,
+# chihat-server --band-key-file), so no cryptography is hand-written here.
+find_package(OpenSSL 3.0 REQUIRED)
 # The server: logging and JSON (config, HTTP bodies).
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)

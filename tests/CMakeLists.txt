@@ -29,6 +29,7 @@ add_executable(chihat_tests
   common/mesh/mesh_distance_test.cpp
   common/mesh/draco_codec_test.cpp
   common/bands/band_file_test.cpp
+  common/base/hmac_test.cpp
   common/recon/transfer_test.cpp
   common/tools/recon_tool_test.cpp
   common/spectrum/spectrum_engine_test.cpp
