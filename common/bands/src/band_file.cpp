@@ -79,17 +79,19 @@ Result<BandEncoding> encoding_of(std::uint32_t code) {
 
 }  // namespace
 
-std::size_t band_file_size(BandEncoding encoding, std::size_t key_bytes, int first_band, int band_count) {
-  return kBandFileHeaderBytes + key_bytes + bands_bytes(encoding, first_band, band_count) + kBandFileChecksumBytes;
+std::size_t band_file_size(BandEncoding encoding, std::size_t key_bytes, int first_band, int band_count,
+                           bool with_mac) {
+  return kBandFileHeaderBytes + key_bytes + bands_bytes(encoding, first_band, band_count) +
+         (with_mac ? kBandFileMacBytes : 0) + kBandFileChecksumBytes;
 }
 
-Result<std::string> encode_band_file(const BandFileView& file) {
+Result<std::string> encode_band_file(const BandFileView& file, const SecretKey* mac_key) {
   if (auto ok = check_view(file); !ok) return ok.error();
   const int count = static_cast<int>(file.bands.size());
   std::string out;
-  out.reserve(band_file_size(file.encoding, file.key.size(), file.first_band, count));
+  out.reserve(band_file_size(file.encoding, file.key.size(), file.first_band, count, mac_key != nullptr));
   out.append(kBandFileMagic);
-  put_le(out, std::uint32_t{kBandFileVersion});
+  put_le(out, std::uint32_t{mac_key ? kKeyedBandFileVersion : kBandFileVersion});
   put_le(out, std::uint32_t{file_code(file.encoding)});
   put_le(out, file.frame.centre().x);
   put_le(out, file.frame.centre().y);
@@ -109,6 +111,10 @@ Result<std::string> encode_band_file(const BandFileView& file) {
     put_le(out, std::uint64_t{payload->size()});
     out.append(*payload);
   }
+  if (mac_key) {
+    const Sha256Digest mac = hmac_sha256(*mac_key, std::as_bytes(std::span<const char>(out.data(), out.size())));
+    out.append(reinterpret_cast<const char*>(mac.data()), mac.size());
+  }
   const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(out.data(), out.size())));
   out.append(reinterpret_cast<const char*>(digest.data()), digest.size());
   return out;
@@ -119,20 +125,22 @@ Result<std::string> encode_band_file(const ModelBands& bands, BandEncoding encod
   return encode_band_file(BandFileView{bands.frame, {}, 0, bands.bands, encoding});
 }
 
-Result<BandFileContents> decode_band_file_contents(std::string_view bytes, std::string_view name) {
+Result<BandFileContents> decode_band_file_contents(std::string_view bytes, std::string_view name,
+                                                   const SecretKey* mac_key) {
   const std::string file(name);
   auto parse_error = [&](const std::string& what) { return make_error(ErrorCode::kParse, file + ": " + what); };
   const bool magic_ok = bytes.substr(0, kBandFileMagic.size()) == kBandFileMagic;
   if (bytes.size() >= kBandFileMagic.size() && !magic_ok) return parse_error("not a chihat band file (no CHIHATBF magic)");
   const std::uint32_t version = bytes.size() >= 12 ? load_le<std::uint32_t>(bytes.data() + 8) : kBandFileVersion;
   const std::size_t header = version == kVersion1 ? kVersion1HeaderBytes : kBandFileHeaderBytes;
-  if (bytes.size() < header + kBandFileChecksumBytes) {
+  const std::size_t mac_bytes = version == kKeyedBandFileVersion ? kBandFileMacBytes : 0;
+  if (bytes.size() < header + mac_bytes + kBandFileChecksumBytes) {
     return parse_error("truncated: " + std::to_string(bytes.size()) + " bytes, the header and checksum alone need " +
-                       std::to_string(header + kBandFileChecksumBytes));
+                       std::to_string(header + mac_bytes + kBandFileChecksumBytes));
   }
-  if (version != kBandFileVersion && version != kVersion1) {
-    return parse_error("format version " + std::to_string(version) + ", this build reads versions 1 and " +
-                       std::to_string(kBandFileVersion));
+  if (version != kBandFileVersion && version != kVersion1 && version != kKeyedBandFileVersion) {
+    return parse_error("format version " + std::to_string(version) + ", this build reads versions 1 to " +
+                       std::to_string(kKeyedBandFileVersion));
   }
   auto encoding = encoding_of(load_le<std::uint32_t>(bytes.data() + 12));
   if (!encoding) return parse_error(encoding.error().message);
@@ -162,7 +170,7 @@ Result<BandFileContents> decode_band_file_contents(std::string_view bytes, std::
   }
   // The whole size is known from the header: refuse a mismatch before allocating anything.
   const std::size_t expected = header + key_bytes + bands_bytes(*encoding, static_cast<int>(first), static_cast<int>(count)) +
-                               kBandFileChecksumBytes;
+                               mac_bytes + kBandFileChecksumBytes;
   if (bytes.size() != expected) {
     return parse_error(std::string(bytes.size() < expected ? "truncated" : "trailing bytes") + ": " +
                        std::to_string(bytes.size()) + " bytes, " + std::to_string(count) + " " + to_string(*encoding) +
@@ -197,6 +205,21 @@ Result<BandFileContents> decode_band_file_contents(std::string_view bytes, std::
   if (std::memcmp(digest.data(), bytes.data() + body, digest.size()) != 0) {
     return parse_error("checksum mismatch (SHA-1 of the first " + std::to_string(body) +
                        " bytes): the file is corrupted");
+  }
+  // After the SHA-1: a file that fails it is damaged, one that passes it and fails the MAC was
+  // written by someone without the key (a forger recomputes a SHA-1, never a MAC).
+  if (mac_key) {
+    if (mac_bytes == 0) {
+      return parse_error("no MAC: a version " + std::to_string(version) +
+                         " file, written without a band key, and this reader requires one");
+    }
+    const std::size_t signed_bytes = body - kBandFileMacBytes;
+    const Sha256Digest mac = hmac_sha256(*mac_key, std::as_bytes(std::span<const char>(bytes.data(), signed_bytes)));
+    const auto* stored = reinterpret_cast<const std::uint8_t*>(bytes.data() + signed_bytes);
+    if (!equal_in_constant_time(mac, std::span<const std::uint8_t>(stored, kBandFileMacBytes))) {
+      return parse_error("MAC mismatch (HMAC-SHA-256 of the first " + std::to_string(signed_bytes) +
+                         " bytes): forged, or written with another band key");
+    }
   }
   return out;
 }
@@ -234,9 +257,10 @@ Result<ModelBands> load_bands(const std::filesystem::path& path) {
   if (::fstat(fd, &st) != 0) return make_error(ErrorCode::kIo, name + ": cannot read: " + std::strerror(errno));
   if (!S_ISREG(st.st_mode)) return make_error(ErrorCode::kIo, name + ": not a regular file");
   const auto size = static_cast<std::uint64_t>(st.st_size);
-  // The largest valid file: every band up to kMaxSupportedBand in float64 with the longest key.
+  // The largest valid file: every band up to kMaxSupportedBand in float64 with the longest key
+  // and a MAC.
   static const std::size_t largest =
-      band_file_size(BandEncoding::kFloat64, kMaxBandFileKeyBytes, 0, kMaxSupportedBand + 1);
+      band_file_size(BandEncoding::kFloat64, kMaxBandFileKeyBytes, 0, kMaxSupportedBand + 1, true);
   if (size > largest) {
     return make_error(ErrorCode::kLimit, name + ": " + std::to_string(size) + " bytes, larger than any band file (" +
                                              std::to_string(largest) + ")");

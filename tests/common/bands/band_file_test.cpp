@@ -11,6 +11,7 @@
 
 #include "chihat/bands/band_file.hpp"
 #include "chihat/base/byte_io.hpp"
+#include "chihat/base/hmac.hpp"
 #include "chihat/base/sha1.hpp"
 #include "chihat/bands/bands.hpp"
 #include "support/test_support.hpp"
@@ -125,7 +126,8 @@ TEST(BandFile, DamageGetsAPreciseMessage) {
     return message_of(s);
   };
   EXPECT_NE(damaged([](std::string& s) { s[0] = 'X'; }).find("magic"), std::string::npos);
-  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 8, 3); }).find("version 3"), std::string::npos);
+  EXPECT_NE(damaged([](std::string& s) { put_u32(s, 8, 4); }).find("format version 4, this build reads versions 1 to 3"),
+            std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { put_u32(s, 12, 7); }).find("unknown encoding 7"), std::string::npos);
   EXPECT_NE(damaged([](std::string& s) { std::memset(s.data() + 40, 0, 8); }).find("invalid frame"),
             std::string::npos);
@@ -226,6 +228,60 @@ TEST(BandFile, OneBandWithAKeyRoundTrips) {
 
 // Files written before the format had a first band and a key (version 1: bands from 0, the
 // u32 at 52 reserved, no key length) are still read.
+// Keyed files (version 3): an HMAC-SHA-256 of everything before it sits before the SHA-1. A reader
+// with the key accepts exactly the files whose MAC verifies; one without reads them as before.
+TEST(BandFile, KeyedFilesCarryAMacThatAReaderWithTheKeyRequires) {
+  const ModelBands bands = sample_bands(4);
+  const std::string key_text = "chihat-bands v1 mesh=abc selection=all";
+  const SecretKey key(std::vector<std::uint8_t>(32, 0x42)), other(std::vector<std::uint8_t>(32, 0x43));
+  const BandFileView view{bands.frame, key_text, 4, std::span(&bands.bands[4], 1), BandEncoding::kFloat64};
+  auto keyed = encode_band_file(view, &key);
+  auto plain = encode_band_file(view);
+  ASSERT_TRUE(keyed.ok() && plain.ok());
+  EXPECT_EQ(load_le<std::uint32_t>(keyed->data() + 8), kKeyedBandFileVersion);
+  EXPECT_EQ(load_le<std::uint32_t>(plain->data() + 8), kBandFileVersion) << "unkeyed files are unchanged";
+  EXPECT_EQ(keyed->size(), band_file_size(BandEncoding::kFloat64, key_text.size(), 4, 1, true));
+  EXPECT_EQ(keyed->size(), plain->size() + kBandFileMacBytes);
+  // The MAC is HMAC-SHA-256 of the bytes before it, the SHA-1 that of everything before itself.
+  const std::size_t signed_bytes = keyed->size() - kBandFileChecksumBytes - kBandFileMacBytes;
+  const Sha256Digest mac = hmac_sha256(key, std::as_bytes(std::span<const char>(keyed->data(), signed_bytes)));
+  EXPECT_EQ(std::memcmp(keyed->data() + signed_bytes, mac.data(), mac.size()), 0);
+  EXPECT_EQ(keyed->substr(0, signed_bytes).substr(12), plain->substr(0, signed_bytes).substr(12))
+      << "the same header and bands after the version";
+
+  auto back = decode_band_file_contents(*keyed, "entry", &key);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->bands[0], bands.bands[4]);
+  auto unkeyed_reader = decode_band_file_contents(*keyed, "entry");
+  ASSERT_TRUE(unkeyed_reader.ok()) << unkeyed_reader.error().message;
+  EXPECT_EQ(unkeyed_reader->bands[0], bands.bands[4]);
+
+  auto refused = [&](const std::string& bytes, const SecretKey& with) {
+    auto r = decode_band_file_contents(bytes, "entry", &with);
+    EXPECT_FALSE(r.ok());
+    return r.ok() ? std::string() : r.error().message;
+  };
+  EXPECT_EQ(refused(*plain, key), "entry: no MAC: a version 2 file, written without a band key, and this reader requires one");
+  EXPECT_EQ(refused(*keyed, other), "entry: MAC mismatch (HMAC-SHA-256 of the first " + std::to_string(signed_bytes) +
+                                        " bytes): forged, or written with another band key");
+  // A forger's edit: a value changed and the SHA-1 recomputed. The checksum passes, the MAC does not.
+  std::string forged = *keyed;
+  const double half = 0.5 * bands.bands[4][0].real();
+  std::memcpy(forged.data() + signed_bytes - 16 * band_size(4), &half, sizeof half);
+  const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(forged.data(), forged.size() - 20)));
+  std::memcpy(forged.data() + forged.size() - 20, digest.data(), digest.size());
+  ASSERT_TRUE(decode_band_file_contents(forged, "entry").ok()) << "without a key, a recomputed SHA-1 is all it takes";
+  EXPECT_NE(refused(forged, key).find("MAC mismatch"), std::string::npos);
+  // Damage is still the checksum's: a flipped MAC byte is a corrupted file.
+  std::string flipped = *keyed;
+  flipped[signed_bytes + 5] ^= 0x01;
+  EXPECT_NE(refused(flipped, key).find("checksum mismatch"), std::string::npos);
+  // Model files take a key too, and load through the same decoder.
+  auto model = encode_band_file(BandFileView{bands.frame, {}, 0, bands.bands, BandEncoding::kFloat32}, &key);
+  ASSERT_TRUE(model.ok());
+  EXPECT_TRUE(decode_band_file(*model, "m.chb").ok());
+}
+
 TEST(BandFile, VersionOneFilesAreRead) {
   const ModelBands bands = sample_bands(3);
   auto v2 = encode_band_file(bands, BandEncoding::kFloat32);
