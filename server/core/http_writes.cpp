@@ -208,9 +208,11 @@ Response put_model(Service& service, const Request& request, const Target& targe
   auto model = make_model(std::string(id), name ? name->substr(0, 256) : std::string(id), std::move(*solid),
                           service.cache(), service.limits().max_band);
   if (!model) return from_error(service, request, model.error());
+  const ModelPtr replaced = service.catalog().find(id);
   const WriteResult written = service.catalog().write(*model);
   if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().uploads.fetch_add(1);
+  service.forget_engines_of(replaced);
   service.precompute(*model);
   json body = model_json(**model, service.limits().max_band);
   body["warnings"] = warnings;
@@ -268,6 +270,7 @@ Response patch_model(Service& service, const Request& request, const Target& tar
   const WriteResult written = service.catalog().write_replacement(model, replacement);
   if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().edits.fetch_add(1);
+  service.forget_engines_of(model);
   service.precompute(replacement);
   json body = model_json(*replacement, service.limits().max_band);
   if (!warnings.empty()) body["warnings"] = warnings;
@@ -275,9 +278,11 @@ Response patch_model(Service& service, const Request& request, const Target& tar
 }
 
 Response delete_model(Service& service, const Request& request, std::string_view id) {
+  const ModelPtr deleted = service.catalog().find(id);
   const WriteResult written = service.catalog().write_erase(id);
   if (written.outcome != WriteOutcome::kDone) return write_refused(service, request, written);
   service.metrics().deletes.fetch_add(1);
+  service.forget_engines_of(deleted);
   service.release_freed_memory();
   return acknowledged(service, request, http::status::no_content, json());
 }

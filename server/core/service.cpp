@@ -293,6 +293,15 @@ void Service::close_stream(std::string_view address) {
   metrics_.streams_open.fetch_sub(1);
 }
 
+void Service::forget_engines_of(const ModelPtr& gone) {
+  if (!gone) return;
+  // Another id may hold the same mesh (an upload of the same file): its engines stay.
+  for (const ModelPtr& model : catalog().list()) {
+    if (model->source.content_hash == gone->source.content_hash) return;
+  }
+  cache().planner().forget(gone->source.content_hash);
+}
+
 void Service::release_freed_memory() const {
 #if defined(__GLIBC__)
   malloc_trim(0);

@@ -116,6 +116,12 @@ class Service {
   // Hands memory the allocator keeps free back to the system (glibc: malloc_trim; a no-op with
   // other allocators), after a model is deleted. O(heap); tens of ms for a large heap.
   void release_freed_memory() const;
+  // After a write replaced or deleted `gone` (the model the id held just before it): when no
+  // model of the catalog has its content any more, the band planner releases its prepared
+  // engines (BandPlanner::forget; ~160 bytes per triangle). Null: nothing. O(models). A forget
+  // missed by a race with another write costs memory until the planner's LRU evicts it; one too
+  // many costs a rebuild, never a wrong value.
+  void forget_engines_of(const ModelPtr& gone);
 
   MetricsSnapshot snapshot() const;
   std::string metrics_text() const;

@@ -599,6 +599,44 @@ TEST_F(CoreTest, EditResultsAreHeldToTheUploadLimits) {
             "the edit leaves a mesh of 312 bytes as binary PLY, above the upload limit of 300");
 }
 
+// Issue 21: a deleted or replaced model's prepared engines stayed in the band planner. They are
+// released once no model of the catalog has that mesh any more (an id sharing it keeps them).
+TEST_F(CoreTest, DeletedAndReplacedModelsReleaseTheirEngines) {
+  auto box_ply = [](Vec3 hi) {
+    auto bytes = encode_mesh(chihat::test::make_box({0, 0, 0}, hi), MeshFormat::kPly);
+    EXPECT_TRUE(bytes);
+    return bytes ? *bytes : std::string();
+  };
+  auto stats = [&] { return service_->cache().planner().stats(); };
+  auto compute = [&](const char* id) {
+    EXPECT_EQ(get(std::string("/v1/models/") + id + "/bands?from=0&to=3").result(), http::status::ok);
+  };
+  const std::size_t base = stats().prepared_models;
+  ASSERT_EQ(write(http::verb::put, "/v1/models/box", box_ply({1, 2, 3})).result(), http::status::created);
+  ASSERT_EQ(write(http::verb::put, "/v1/models/same-box", box_ply({1, 2, 3})).result(), http::status::created);
+  compute("box");
+  EXPECT_EQ(stats().prepared_models, base + 1) << "one mesh, one prepared model";
+  ASSERT_EQ(write(http::verb::delete_, "/v1/models/same-box", "").result(), http::status::no_content);
+  EXPECT_EQ(stats().forgotten_models, 0u) << "box still has that mesh";
+  EXPECT_EQ(stats().prepared_models, base + 1);
+  // Replaced by another mesh (PUT over the id): the old mesh's engine goes.
+  ASSERT_EQ(write(http::verb::put, "/v1/models/box", box_ply({2, 2, 3})).result(), http::status::ok);
+  EXPECT_EQ(stats().forgotten_models, 1u);
+  EXPECT_EQ(stats().prepared_models, base);
+  compute("box");
+  // Replaced by an edit: the same.
+  ASSERT_EQ(write(http::verb::patch, "/v1/models/box", R"({"added_vertices": [[0.5, 0.5, 0.5]]})").result(),
+            http::status::ok);
+  EXPECT_EQ(stats().forgotten_models, 2u);
+  compute("box");
+  ASSERT_EQ(write(http::verb::delete_, "/v1/models/box", "").result(), http::status::no_content);
+  EXPECT_EQ(stats().forgotten_models, 3u);
+  EXPECT_EQ(stats().prepared_models, base);
+  const std::string metrics = service_->metrics_text();
+  EXPECT_NE(metrics.find("chihat_planner_prepared_models " + std::to_string(base)), std::string::npos);
+  EXPECT_NE(metrics.find("chihat_planner_forgotten_models_total 3"), std::string::npos);
+}
+
 // Closed and oriented is not enough (issue 21, item 4): an upload listing the cube twice, and an
 // edit folding it through itself, are refused 422 with the reason; allow_overlaps=true accepts
 // the upload with the reason among its warnings.

@@ -251,6 +251,7 @@ std::shared_ptr<Prepared> BandPlanner::State::prepare(const ModelSource& source,
     } else {
       p = std::make_shared<Prepared>();
       p->key_text = key_text;
+      p->content_hash = key.content_hash;
       lru.push_back(p);
       prepared.emplace(key_text, std::prev(lru.end()));
     }
@@ -324,6 +325,29 @@ CostModel BandPlanner::calibrate() {
   CostModel m = CostModel::calibrate(state_->spectrum_engine(state_->fill_tolerance(ModelKey{})), state_->threads());
   set_cost_model(m);
   return m;
+}
+
+std::size_t BandPlanner::forget(std::string_view content_hash) {
+  // Moved out under the lock and destroyed after it: an engine's destruction frees hundreds of
+  // MB for a large mesh, which need not hold every other planning thread.
+  std::vector<std::shared_ptr<Prepared>> released;
+  {
+    std::lock_guard lock(state_->mutex);
+    for (auto it = state_->lru.begin(); it != state_->lru.end();) {
+      if ((*it)->content_hash != content_hash) {
+        ++it;
+        continue;
+      }
+      state_->prepared_bytes -= (*it)->bytes;
+      state_->prepared.erase((*it)->key_text);
+      released.push_back(std::move(*it));
+      it = state_->lru.erase(it);
+    }
+    state_->recent_selections.remove_if(
+        [&](const planner_detail::RecentSelection& r) { return r.key.content_hash == content_hash; });
+    state_->stats.forgotten_models += released.size();
+  }
+  return released.size();
 }
 
 PlannerStats BandPlanner::stats() const {

@@ -56,6 +56,7 @@ struct Derivation {
 // estimates per K, its derivation. Built under `mutex`, then read concurrently.
 struct Prepared {
   std::string key_text;
+  std::string content_hash;  // of the mesh (ModelKey::content_hash): what forget() matches
   std::mutex mutex;       // building the surface, the engine and the derivation; the estimates
   std::mutex fill_mutex;  // one full-spectrum fill at a time
   bool validated = false;

@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "chihat/bands/bands.hpp"
@@ -268,6 +270,50 @@ TEST(BandPlanner, PreparedModelsStayWithinTheirBudget) {
   EXPECT_EQ(cache.planner().stats().engines_built, 3u) << "rebuilt after eviction";
   const ExactFrameEngine exact(*a.mesh, a.frame, 3);
   EXPECT_EQ((*again)[3]->values, exact.coefficients(band_wavenumbers(3)));
+}
+
+// forget(content hash) releases a deleted mesh's prepared surfaces and engines — of the whole
+// model and of its selections — and nothing of another mesh's; the mesh itself is then held by
+// nobody but its owner. The forgotten mesh is prepared again when it is asked for again.
+TEST(BandPlanner, ForgottenModelsReleaseTheirEngines) {
+  CoefficientCache cache(CacheOptions{});
+  std::optional<ModelSource> a = source_of("knight-1k.ply");
+  const ModelSource b = source_of("spot-6k.ply");
+  ModelSource a_part = *a;  // a selection of a: the same mesh, its own closed surface and engine
+  {
+    auto picked = make_model_source(a->mesh, a->frame, Selection::range(0, 500));
+    ASSERT_TRUE(picked);
+    a_part = std::move(*picked);
+  }
+  ASSERT_TRUE(cache.bands(*a, 0, 3));
+  ASSERT_TRUE(cache.bands(a_part, 0, 3));
+  ASSERT_TRUE(cache.bands(b, 0, 3));
+  const PlannerStats before = cache.planner().stats();
+  EXPECT_EQ(before.prepared_models, 3u);
+  const std::weak_ptr<const TriangleMesh> mesh_of_a = a->mesh;
+  const std::string hash_of_a = a->content_hash;
+  a.reset();
+  a_part = b;  // drop the selection's reference to a's mesh too
+  EXPECT_FALSE(mesh_of_a.expired()) << "the planner's prepared surfaces still hold it";
+
+  EXPECT_EQ(cache.planner().forget(hash_of_a), 2u);
+  EXPECT_TRUE(mesh_of_a.expired()) << "released: no engine, surface or base selection refers to it";
+  const PlannerStats after = cache.planner().stats();
+  EXPECT_EQ(after.prepared_models, 1u);
+  EXPECT_EQ(after.forgotten_models, 2u);
+  EXPECT_LT(after.prepared_bytes, before.prepared_bytes);
+  EXPECT_EQ(cache.planner().forget(hash_of_a), 0u) << "nothing left to release";
+
+  // The other mesh's engine is untouched: its next band builds nothing.
+  ASSERT_TRUE(cache.bands(b, 4, 4));
+  EXPECT_EQ(cache.planner().stats().engines_built, after.engines_built);
+  // A forgotten mesh asked for again is prepared again and still right.
+  const ModelSource again = source_of("knight-1k.ply");
+  auto band = cache.band(again, 5);
+  ASSERT_TRUE(band);
+  EXPECT_EQ(cache.planner().stats().engines_built, after.engines_built + 1);
+  const ExactFrameEngine exact(*again.mesh, again.frame, 5);
+  EXPECT_EQ((*band)->values, exact.coefficients(band_wavenumbers(5)));
 }
 
 // Bad input is a Result, not a crash: out-of-range triangle indices and ranges.

@@ -21,7 +21,7 @@
 //
 // Prepared models: each source's closed surface and exact engine are built once (on its first
 // band above 0) and kept, least recently used first out, within prepared_memory_bytes (~150
-// bytes per triangle), so a stream pays no per-band set-up.
+// bytes per triangle), so a stream pays no per-band set-up; forget() drops a deleted mesh's.
 //
 // Units: seconds are wall seconds on this machine with `threads` threads (0: the current oneTBB
 // arena's concurrency). Thread safety: every method may be called concurrently; concurrent
@@ -132,6 +132,7 @@ struct PlannerStats {
   std::uint64_t exact_bands = 0;
   std::uint64_t volume_bands = 0;
   std::uint64_t engines_built = 0;     // prepared models built (surfaces and exact engines)
+  std::uint64_t forgotten_models = 0;  // prepared models released by forget()
   std::size_t prepared_models = 0;
   std::size_t prepared_bytes = 0;
 };
@@ -159,6 +160,14 @@ class BandPlanner {
   // that the store lacks through store.put before returning. Validates the source's indices.
   Result<BandPtr> compute(const ModelSource& source, const ModelKey& key, int band, const PlanStep* step,
                           const BandStoreView& store);
+
+  // Releases what is kept for the mesh of `content_hash` (ModelKey::content_hash): the prepared
+  // surfaces, exact engines and derivations of every frame and selection of it, and its
+  // selections as bases for derivations. For a model deleted or replaced (the server calls it
+  // when no model of that content remains); a computation running on it keeps what it holds
+  // until it ends, and a later request prepares the mesh again. Returns the prepared models
+  // released. O(prepared models + recent selections).
+  std::size_t forget(std::string_view content_hash);
 
   PlannerStats stats() const;
 
