@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -67,33 +68,68 @@ class ClientCli : public ::testing::Test {
   test::ServerProcess server_;
 };
 
-TEST_F(ClientCli, WritesClosedLevelsAndPrintsOneLinePerLevel) {
-  test::TempDir out("chihat-client-cli-");
-  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:12", "--out", out.path().string()});
-  ASSERT_EQ(r.status, 0) << r.out;
-  std::size_t level_lines = 0;
-  std::istringstream in(r.out);
-  std::string line;
-  while (std::getline(in, line)) level_lines += line.rfind("band ", 0) == 0;
-  EXPECT_EQ(level_lines, 3u) << r.out;  // 4, 8, 12
-  EXPECT_NE(r.out.find("coefficients"), std::string::npos);
-  EXPECT_NE(r.out.find("bytes received"), std::string::npos);
-  EXPECT_NE(r.out.find("s since connect"), std::string::npos);
-  EXPECT_NE(r.out.find("reconstruction"), std::string::npos);
-  EXPECT_NE(r.out.find("complete: bands 0..12"), std::string::npos) << r.out;
-  for (int b : {4, 8, 12}) {
+// The bands of the "band N:" lines, in order.
+std::vector<int> level_bands(const std::string& out) {
+  std::vector<int> bands;
+  std::istringstream in(out);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("band ", 0) == 0) bands.push_back(std::atoi(line.c_str() + 5));
+  }
+  return bands;
+}
+
+// Each level printed has its file, a closed solid, and no other file (nor a temporary) is left.
+void expect_level_files(const std::filesystem::path& dir, const std::vector<int>& bands) {
+  std::size_t files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    EXPECT_EQ(entry.path().extension(), ".ply") << entry.path() << ": no temporary left by the atomic writes";
+    ++files;
+  }
+  EXPECT_EQ(files, bands.size());
+  for (int b : bands) {
     char name[32];
     std::snprintf(name, sizeof name, "knight-1k-b%03d.ply", b);
-    const auto path = out.path() / name;
+    const auto path = dir / name;
     ASSERT_TRUE(std::filesystem::exists(path)) << path;
     auto solid = load_solid(path);
     ASSERT_TRUE(solid.ok()) << path << ": " << solid.error().message;  // closed, oriented, positive volume
     EXPECT_GT(solid->report.volume, 0);
   }
-  // No temporary files left behind by the atomic writes.
-  for (const auto& entry : std::filesystem::directory_iterator(out.path())) {
-    EXPECT_EQ(entry.path().extension(), ".ply") << entry.path();
+}
+
+// The scheduler plans levels 4, 8, 12 for bands 0..12 but skips a level that a slow
+// reconstruction let the stream overtake (LodScheduler; under a loaded machine, say ASan in a
+// parallel run), so how many are written depends on timing. The default schedule is held to what
+// never depends on it — levels among the planned ones, increasing, the final one always — and the
+// count is asserted exactly with the levels pinned (--levels are never skipped).
+TEST_F(ClientCli, WritesClosedLevelsAndPrintsOneLinePerLevel) {
+  test::TempDir out("chihat-client-cli-");
+  const auto r = run_client({server_.url(), "knight-1k", "--bands", "0:12", "--out", out.path().string()});
+  ASSERT_EQ(r.status, 0) << r.out;
+  const std::vector<int> scheduled = level_bands(r.out);
+  ASSERT_FALSE(scheduled.empty()) << r.out;
+  EXPECT_EQ(scheduled.back(), 12) << "the final level is always built\n" << r.out;
+  for (std::size_t i = 0; i < scheduled.size(); ++i) {
+    EXPECT_TRUE(scheduled[i] == 4 || scheduled[i] == 8 || scheduled[i] == 12) << "not a planned level\n" << r.out;
+    if (i > 0) {
+      EXPECT_LT(scheduled[i - 1], scheduled[i]) << r.out;
+    }
   }
+  EXPECT_NE(r.out.find("coefficients"), std::string::npos);
+  EXPECT_NE(r.out.find("bytes received"), std::string::npos);
+  EXPECT_NE(r.out.find("s since connect"), std::string::npos);
+  EXPECT_NE(r.out.find("reconstruction"), std::string::npos);
+  EXPECT_NE(r.out.find("complete: bands 0..12"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(std::to_string(scheduled.size()) + " levels"), std::string::npos) << r.out;
+  expect_level_files(out.path(), scheduled);
+
+  test::TempDir pinned_out("chihat-client-cli-");
+  const auto pinned =
+      run_client({server_.url(), "knight-1k", "--bands", "0:12", "--levels", "4,8,12", "--out", pinned_out.path().string()});
+  ASSERT_EQ(pinned.status, 0) << pinned.out;
+  EXPECT_EQ(level_bands(pinned.out), (std::vector<int>{4, 8, 12})) << pinned.out;
+  EXPECT_NE(pinned.out.find("complete: bands 0..12"), std::string::npos) << pinned.out;
+  expect_level_files(pinned_out.path(), {4, 8, 12});
 }
 
 TEST_F(ClientCli, JsonLinesCarryTheFields) {
