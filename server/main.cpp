@@ -77,6 +77,8 @@ struct ServerFlags {
   double redis_lease_s = 30;
   bool calibrate = true;
   std::vector<std::string> cors_origins;
+  std::string band_key_file;  // --band-key-file: band files written and read carry an HMAC
+  bool allow_overlaps = false;  // --allow-overlaps: serve --models meshes that fail the solid check
   ServerLimits limits;
   double send_stall_s = std::chrono::duration<double>(limits.send_stall_timeout).count();
   double shutdown_s = std::chrono::duration<double>(limits.shutdown_timeout).count();
@@ -122,6 +124,11 @@ void add_service_flags(CLI::App& app, ServerFlags& f) {
       ->capture_default_str();
   app.add_option("--web-root", f.web_root, "Directory of the web viewer served at / (empty: none)")->capture_default_str();
   app.add_option("--cors-origin", f.cors_origins, "Allowed browser Origin (repeatable; * for any)");
+  app.add_option("--band-key-file", f.band_key_file,
+                 "Secret file (>= 32 random bytes, mode 600): every band file written to --cache-dir and --redis "
+                 "carries an HMAC-SHA-256 under it, and one read without a valid MAC is recomputed, never served");
+  app.add_flag("--allow-overlaps", f.allow_overlaps,
+               "Serve --models meshes that fail the solid check (overlapping or nested shells), with a warning");
 }
 
 void add_limit_flags(CLI::App& app, ServerFlags& f) {
@@ -212,6 +219,11 @@ std::variant<ServiceOptions, std::string> service_options(ServerFlags& f) {
     if (token.empty()) return "token file " + f.token_file + " is empty";
   }
   if (!token.empty()) options.write_tokens.push_back(token);
+  if (!f.band_key_file.empty()) {
+    auto key = read_secret_key_file(f.band_key_file, "--band-key-file");
+    if (!key) return key.error().message;
+    options.cache.band_key = std::make_shared<const SecretKey>(std::move(*key));
+  }
   if (!f.redis_url.empty()) {
     // The shared catalog is Redis' (what it keeps is what Redis' persistence keeps).
     if (!f.data_dir.empty()) return "--data-dir and --redis: the catalog is kept in one place; give one of them";
@@ -246,8 +258,13 @@ void load_models(Service& service, const ServerFlags& f) {
   MeshLimits mesh_limits;
   mesh_limits.max_triangles = limits.max_triangles_per_model;
   mesh_limits.max_vertices = 3 * limits.max_triangles_per_model;
-  const auto load = load_model_directory(f.models_dir, mesh_limits, service.cache(), limits.max_band);
+  const auto load = load_model_directory(f.models_dir, mesh_limits, service.cache(), limits.max_band, f.allow_overlaps);
   for (const auto& skipped : load.skipped) spdlog::warn("skipping {}: {}", skipped.path.string(), skipped.reason);
+  for (const auto& overlapping : load.overlapping) {
+    spdlog::warn("serving {} although it fails the solid check (--allow-overlaps): {}", overlapping.path.string(),
+                 overlapping.reason);
+  }
+  spdlog::info("solid check of {}: {:.3f} s", f.models_dir, load.solid_check_seconds);
   for (const auto& model : load.models) {
     spdlog::info("model {}: {} triangles, {} vertices, volume {:.6g}, {} band(s) cached ({})", model->id,
                  model->stats.triangles, model->stats.vertices, model->stats.volume,

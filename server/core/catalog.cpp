@@ -1,10 +1,12 @@
 #include "core/catalog.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <system_error>
 #include <utility>
 
 #include "chihat/mesh/mesh_io.hpp"
+#include "chihat/mesh/solid_check.hpp"
 #include "chihat/store/whole_model.hpp"
 #include "core/limits.hpp"
 
@@ -175,7 +177,7 @@ std::uint64_t ModelCatalog::highest_revision() const {
 }
 
 DirectoryLoad load_model_directory(const std::filesystem::path& directory, const MeshLimits& limits,
-                                   CoefficientCache& cache, int max_band) {
+                                   CoefficientCache& cache, int max_band, bool allow_overlaps) {
   DirectoryLoad out;
   std::error_code ec;
   std::vector<std::filesystem::path> files;
@@ -205,6 +207,18 @@ DirectoryLoad load_model_directory(const std::filesystem::path& directory, const
     if (!solid) {
       out.skipped.push_back({path, solid.error().message});
       continue;
+    }
+    // As for uploads (http_writes.cpp): a mesh bounding some points twice has the transform of
+    // its winding number, not of a solid.
+    const auto check_started = std::chrono::steady_clock::now();
+    auto checked = require_solid(solid->mesh, path.filename().string());
+    out.solid_check_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - check_started).count();
+    if (!checked) {
+      if (!allow_overlaps) {
+        out.skipped.push_back({path, checked.error().message + " (--allow-overlaps serves it anyway)"});
+        continue;
+      }
+      out.overlapping.push_back({path, checked.error().message});
     }
     auto model = make_model(id, path.filename().string(), std::move(*solid), cache, max_band);
     if (!model) {

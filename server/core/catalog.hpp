@@ -143,13 +143,18 @@ struct SkippedFile {
 struct DirectoryLoad {
   std::vector<ModelPtr> models;
   std::vector<SkippedFile> skipped;
+  std::vector<SkippedFile> overlapping;  // failed the solid check, served anyway (allow_overlaps)
+  double solid_check_seconds = 0;        // check_solid over every file that reached it
 };
 
 // Every regular file of `directory` (not recursive) with a mesh extension (.obj .off .ply .stl)
-// that reads and validates as a solid within `limits` becomes a model; id = file stem. Files
-// with an invalid or duplicate stem, unreadable or invalid content are skipped with the reason.
-// Files are visited in name order, so which duplicate wins is deterministic.
+// that reads and validates as a solid within `limits` and passes the solid check (check_solid,
+// solid_check.hpp: no duplicate, nested or crossing shells — as uploads) becomes a model; id =
+// file stem. Files with an invalid or duplicate stem, unreadable or invalid content are skipped
+// with the reason; so are those failing the solid check unless `allow_overlaps`, which loads them
+// and lists them in `overlapping` with the problem. Files are visited in name order, so which
+// duplicate wins is deterministic. The solid check is O(T) expected per mesh (docs/server.md).
 DirectoryLoad load_model_directory(const std::filesystem::path& directory, const MeshLimits& limits,
-                                   CoefficientCache& cache, int max_band);
+                                   CoefficientCache& cache, int max_band, bool allow_overlaps = false);
 
 }  // namespace chihat::server

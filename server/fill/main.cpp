@@ -30,6 +30,7 @@
 #include "chihat/bands/band_file.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/base/atomic_file.hpp"
+#include "chihat/base/hmac.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/store/coefficient_cache.hpp"
 #include "chihat/store/whole_model.hpp"
@@ -49,6 +50,7 @@ constexpr int kExitFailed = 1;
 
 struct Flags {
   std::string mesh, cache_dir, output, redis_url;
+  std::string band_key_file;  // --band-key-file: the server's, so that it accepts what is written
   int to = -1;
   int threads = 0;
   double tolerance = FillOptions{}.tolerance;
@@ -164,6 +166,15 @@ int run(const Flags& flags, const Rank& me) {
             " coefficients, more than one MPI reduction moves (" + std::to_string(INT_MAX / 2) + ")";
   }
   if (error.empty() && !flags.cache_dir.empty()) error = check_cache_dir(flags.cache_dir, r);
+  std::shared_ptr<const SecretKey> band_key;
+  if (error.empty() && !flags.band_key_file.empty()) {
+    auto key = read_secret_key_file(flags.band_key_file, "--band-key-file");
+    if (key) {
+      band_key = std::make_shared<const SecretKey>(std::move(*key));
+    } else {
+      error = key.error().message;
+    }
+  }
 #ifdef CHIHAT_HAVE_REDIS
   // The replicas' shared band store (--redis): reachable from every rank before any work.
   std::shared_ptr<server::RedisStore> redis;
@@ -267,6 +278,7 @@ int run(const Flags& flags, const Rank& me) {
   if ((!flags.cache_dir.empty() || !flags.redis_url.empty()) && own_to >= own_from) {
     CacheOptions cache_options;
     cache_options.disk_directory = flags.cache_dir;
+    cache_options.band_key = band_key;
 #ifdef CHIHAT_HAVE_REDIS
     cache_options.shared_store = redis;
     const std::uint64_t redis_errors = redis ? redis->status().errors : 0;
@@ -377,11 +389,18 @@ int main(int argc, char** argv) {
                                 "redis://HOST:PORT[/DB] or unix:///path.sock (docs/scaling.md)");
   redis->excludes(out);
   out->excludes(redis);
+  app.add_option("--band-key-file", flags.band_key_file,
+                 "The servers' --band-key-file: the bands written to --cache-dir and --redis carry its HMAC, so a "
+                 "keyed chihat-server serves them (-o model files carry none)");
   int rc = 0;
   try {
     app.parse(argc, argv);
     if (flags.cache_dir.empty() && flags.output.empty() && flags.redis_url.empty()) {
       throw CLI::RequiredError("--cache-dir, --redis or -o");
+    }
+    if (!flags.band_key_file.empty() && flags.cache_dir.empty() && flags.redis_url.empty()) {
+      throw CLI::ValidationError("--band-key-file", "keys the bands of --cache-dir and --redis; -o writes a model "
+                                                    "file, which carries no MAC");
     }
 #ifndef CHIHAT_HAVE_REDIS
     if (!flags.redis_url.empty()) throw CLI::ValidationError("--redis", "this chihat-fill was built without hiredis");

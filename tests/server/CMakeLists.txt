@@ -74,7 +74,7 @@ if(TARGET chihat-fill)
     foreach(name TwoRanksSpectrumMatchesOneProcess TwoRanksExactMatchesOneProcess
                  ThreeRanksOversubscribedMatchOneProcess ServerServesTheFilledBandsFromDisk
                  ARankKilledDuringTheComputationFailsTheJobAndWritesNothing ClearErrorsAloneAndUnderMpirun
-                 RedisOutputIsServedByAReplicaWithoutComputing)
+                 RedisOutputIsServedByAReplicaWithoutComputing KeyedOutputIsServedByAServerWithTheSameKey)
       add_test(NAME FillMpi.${name} COMMAND chihat_fill_tests --gtest_filter=FillMpi.${name})
       set_tests_properties(FillMpi.${name} PROPERTIES TIMEOUT 180 LABELS server
         ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")

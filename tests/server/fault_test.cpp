@@ -9,6 +9,12 @@
 //    RLIMIT_FSIZE on the server with SIGXFSZ ignored): the server keeps serving correct bands from
 //    memory, logs the condition once, reports it on /metrics, and writes again once space returns.
 //
+//  * BandKey: --band-key-file. Band files written carry an HMAC; forged ones (plausible values,
+//    SHA-1 recomputed, MAC missing, wrong or stale) are reported, recomputed and never served;
+//    key files that are missing, short or open to others stop the server with a precise error.
+//  * ModelsDirectory: --models meshes that fail the solid check are skipped (or, with
+//    --allow-overlaps, served with a warning); the others are served.
+//
 // CHIHAT_FAULT_KILLS=N sets the number of kills (default 40, about 30 s here); the long runs of
 // docs/RELIABILITY.md use a few hundred.
 #include <gtest/gtest.h>
@@ -41,8 +47,14 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <nlohmann/json.hpp>
 
 #include "chihat/bands/band_codec.hpp"
+#include "chihat/bands/band_file.hpp"
+#include "chihat/base/byte_io.hpp"
+#include "chihat/base/hmac.hpp"
+#include "chihat/base/sha1.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "chihat/store/coefficient_cache.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/catalog.hpp"
@@ -519,6 +531,204 @@ TEST(Faults, DiskWriteFailsRlimit) {
       },
       dir, cache);
   sigaction(SIGXFSZ, &previous, nullptr);
+}
+
+// A secret key file of `bytes` bytes (random unless `fill` is given) with permissions `mode`.
+fs::path write_key_file(const fs::path& path, std::size_t bytes, fs::perms mode, int fill = -1) {
+  std::string key(bytes, '\0');
+  std::random_device entropy;
+  for (char& c : key) c = static_cast<char>(fill >= 0 ? fill : static_cast<int>(entropy() & 0xff));
+  std::ofstream(path, std::ios::binary) << key;
+  fs::permissions(path, mode);
+  return path;
+}
+
+std::uint32_t file_version(const fs::path& file) {
+  const std::string bytes = read_text(file);
+  return bytes.size() >= 12 ? load_le<std::uint32_t>(bytes.data() + 8) : 0;
+}
+
+void write_bytes(const fs::path& file, const std::string& bytes) {
+  std::ofstream(file, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+// A keyed server's band files carry an HMAC, are read back on restart, and forgeries that pass
+// every other check (plausible values within the solid's bound, SHA-1 recomputed) are refused:
+// a file without a MAC, one under another key, one whose values changed after the MAC.
+TEST(BandKey, ForgedBandFilesAreRecomputedNeverServed) {
+  TempDir dir("chihat-band-key-");
+  const fs::path models = make_models(dir);
+  const fs::path cache = dir.path() / "cache";
+  const fs::path key_file = write_key_file(dir.path() / "band.key", 32, fs::perms::owner_read | fs::perms::owner_write);
+  auto key = read_secret_key_file(key_file);
+  ASSERT_TRUE(key) << key.error().message;
+  Expected expected;
+  library_values(models, expected);
+  const int total_bands = static_cast<int>(kModels.size()) * (kMaxBand + 1);
+  const std::vector<std::string> keyed = {"--band-key-file", key_file.string()};
+
+  const fs::path log = dir.path() / "server.log";
+  {
+    ServerProcess server(models, cache, log, keyed);
+    const std::uint16_t port = server.wait_listening();
+    ASSERT_NE(port, 0) << read_text(log);
+    const StreamCheck check = stream_and_compare(port, expected, kModels);
+    EXPECT_EQ(check.problem, "");
+    EXPECT_EQ(check.bands, total_bands);
+    EXPECT_EQ(server.terminate(), 0);
+  }
+  int files = 0;
+  for (const auto& entry : fs::directory_iterator(cache)) {
+    if (entry.path().extension() != ".chb") continue;
+    ++files;
+    EXPECT_EQ(file_version(entry.path()), kKeyedBandFileVersion) << entry.path();
+  }
+  EXPECT_EQ(files, total_bands);
+
+  // Three forgeries of knight-1k's bands, each a valid band file to a reader without the key.
+  const ModelKey knight = model_key(expected.sources.at("knight-1k"));
+  auto file_of = [&](int band) { return cache / (knight.digest() + "-" + std::to_string(band) + ".chb"); };
+  auto contents_of = [&](int band) {
+    return decode_band_file_contents(read_text(file_of(band)), file_of(band).string(), &*key);
+  };
+  auto view_of = [](const BandFileContents& c) {
+    return BandFileView{c.frame, c.key, c.first_band, c.bands, c.encoding};
+  };
+  {
+    // Band 3: plausible values (halved), written as an unkeyed file (version 2, SHA-1 valid).
+    auto c = contents_of(3);
+    ASSERT_TRUE(c) << c.error().message;
+    for (auto& v : c->bands[0]) v *= 0.5;
+    write_bytes(file_of(3), *encode_band_file(view_of(*c)));
+    // Band 4: the true values under another key.
+    const SecretKey other(std::vector<std::uint8_t>(32, 0x77));
+    auto genuine = contents_of(4);
+    ASSERT_TRUE(genuine) << genuine.error().message;
+    write_bytes(file_of(4), *encode_band_file(view_of(*genuine), &other));
+    // Band 5: keyed, one value changed after the MAC, the SHA-1 recomputed.
+    std::string bytes = read_text(file_of(5));
+    const std::size_t first_value = bytes.size() - kBandFileChecksumBytes - kBandFileMacBytes - 16 * band_size(5);
+    const double forged = 0.5 * load_le<double>(bytes.data() + first_value);
+    store_le(bytes.data() + first_value, forged);
+    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+    write_bytes(file_of(5), bytes);
+    ASSERT_TRUE(decode_band_file_contents(bytes, "band 5").ok()) << "a valid file to a reader without the key";
+  }
+  const std::size_t lines_before = count_lines_with(read_text(log), "damaged file");
+  {
+    ServerProcess server(models, cache, log, keyed);
+    const std::uint16_t port = server.wait_listening();
+    ASSERT_NE(port, 0) << read_text(log);
+    const StreamCheck check = stream_and_compare(port, expected, kModels);
+    EXPECT_EQ(check.problem, "");
+    EXPECT_EQ(check.bands, total_bands);
+    EXPECT_EQ(check.mismatches, 0) << "a forged band was served";
+    const std::string metrics = http_get(port, "/metrics");
+    EXPECT_EQ(metric(metrics, "chihat_cache_corrupt_files_total"), 3.0);
+    EXPECT_EQ(metric(metrics, "chihat_cache_misses_total"), 3.0) << "only the forged bands were computed";
+    EXPECT_EQ(server.terminate(), 0);
+  }
+  const std::string text = read_text(log);
+  EXPECT_EQ(count_lines_with(text, "damaged file") - lines_before, 3u) << text;
+  EXPECT_EQ(count_lines_with(text, file_of(3).string() +
+                                       ": damaged file (no MAC: a version 2 file, written without a band key"),
+            1u)
+      << text;
+  for (int band : {4, 5}) {
+    EXPECT_EQ(count_lines_with(text, file_of(band).string() + ": damaged file (MAC mismatch"), 1u) << text;
+  }
+  // Rewritten under the key, with the true values.
+  for (int band : {3, 4, 5}) {
+    EXPECT_EQ(file_version(file_of(band)), kKeyedBandFileVersion);
+    auto rewritten = contents_of(band);
+    ASSERT_TRUE(rewritten) << rewritten.error().message;
+    const auto& want = expected.bands.at("knight-1k")[static_cast<std::size_t>(band)];
+    const double c0 = std::abs(expected.bands.at("knight-1k")[0][0]);
+    for (std::size_t j = 0; j < want.size(); ++j) {
+      ASSERT_LE(std::abs(rewritten->bands.at(0)[j] - want[j]), kTolerance * c0) << band << " #" << j;
+    }
+  }
+}
+
+// The key file is checked before anything starts: each problem is one line naming the file, and
+// exit status 2 (a usage error), as for every bad flag.
+TEST(BandKey, UnusableKeyFilesStopTheServerWithAPreciseError) {
+  TempDir dir("chihat-band-key-file-");
+  const fs::path models = make_models(dir);
+  const fs::path cache = dir.path() / "cache";
+  const auto owner_only = fs::perms::owner_read | fs::perms::owner_write;
+  const fs::path missing = dir.path() / "missing.key";
+  const fs::path short_key = write_key_file(dir.path() / "short.key", 16, owner_only);
+  const fs::path readable = write_key_file(dir.path() / "readable.key", 64, owner_only | fs::perms::group_read |
+                                                                           fs::perms::others_read);
+  const std::vector<std::pair<fs::path, std::string>> cases = {
+      {missing, "--band-key-file " + missing.string() + ": cannot open: No such file or directory"},
+      {short_key, "--band-key-file " + short_key.string() + ": 16 bytes, a key needs at least 32 random bytes"},
+      {readable, "--band-key-file " + readable.string() +
+                     ": mode 0644: readable or writable by group or others; a secret must be the owner's alone "
+                     "(chmod 600 " + readable.string() + ")"},
+  };
+  for (const auto& [file, message] : cases) {
+    const fs::path log = dir.path() / (file.stem().string() + ".log");
+    ServerProcess server(models, cache, log, {"--band-key-file", file.string()});
+    EXPECT_EQ(server.wait_listening(), 0) << file;
+    EXPECT_EQ(server.wait(), 2) << file;
+    EXPECT_EQ(count_lines_with(read_text(log), "chihat-server: " + message), 1u) << read_text(log);
+  }
+}
+
+// --models meshes go through the solid check uploads get: a file listing the cube twice (closed,
+// oriented, but bounding every point of the cube twice) is skipped with the reason, and the
+// server starts with the others; --allow-overlaps serves it, with a warning.
+TEST(ModelsDirectory, MeshesFailingTheSolidCheckAreSkippedUnlessAllowed) {
+  TempDir dir("chihat-models-solid-");
+  const fs::path models = dir.path() / "models";
+  fs::create_directories(models);
+  fs::copy_file(chihat::test::data_dir() / "reference" / "unit-cube.off", models / "unit-cube.off");
+  TriangleMesh twice = chihat::test::make_box({0, 0, 0}, {1, 1, 1});
+  const auto n = static_cast<std::uint32_t>(twice.vertices.size());
+  const std::size_t t = twice.triangles.size();
+  for (std::size_t i = 0; i < n; ++i) twice.vertices.push_back(twice.vertices[i]);
+  for (std::size_t i = 0; i < t; ++i) {
+    const Triangle tri = twice.triangles[i];
+    twice.triangles.push_back({tri[0] + n, tri[1] + n, tri[2] + n});
+  }
+  ASSERT_TRUE(write_mesh(twice, models / "cube-twice.ply"));
+  auto served_ids = [](std::uint16_t port) {
+    std::vector<std::string> ids;
+    const auto listing = nlohmann::json::parse(http_get(port, "/v1/models"), nullptr, false);
+    if (listing.is_object() && listing.contains("models")) {
+      for (const auto& m : listing["models"]) ids.push_back(m.value("id", ""));
+    }
+    return ids;
+  };
+  const fs::path cache = dir.path() / "cache";
+  {
+    const fs::path log = dir.path() / "checked.log";
+    ServerProcess server(models, cache, log);
+    const std::uint16_t port = server.wait_listening();
+    ASSERT_NE(port, 0) << read_text(log);
+    EXPECT_EQ(served_ids(port), std::vector<std::string>{"unit-cube"});
+    EXPECT_EQ(server.terminate(), 0);
+    const std::string text = read_text(log);
+    EXPECT_EQ(count_lines_with(text, "skipping " + (models / "cube-twice.ply").string() + ": cube-twice.ply: "), 1u)
+        << text;
+    EXPECT_EQ(count_lines_with(text, "(--allow-overlaps serves it anyway)"), 1u) << text;
+  }
+  {
+    const fs::path log = dir.path() / "allowed.log";
+    ServerProcess server(models, cache, log, {"--allow-overlaps"});
+    const std::uint16_t port = server.wait_listening();
+    ASSERT_NE(port, 0) << read_text(log);
+    EXPECT_EQ(served_ids(port), (std::vector<std::string>{"cube-twice", "unit-cube"}));
+    EXPECT_EQ(server.terminate(), 0);
+    const std::string text = read_text(log);
+    EXPECT_EQ(count_lines_with(text, "serving " + (models / "cube-twice.ply").string() +
+                                         " although it fails the solid check (--allow-overlaps): cube-twice.ply: "),
+              1u)
+        << text;
+  }
 }
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -250,6 +251,54 @@ TEST(FillMpi, ServerServesTheFilledBandsFromDisk) {
   EXPECT_GE(test::metric(metrics, "chihat_cache_disk_hits_total").value_or(-1), B + 1) << metrics;
   EXPECT_EQ(test::metric(metrics, "chihat_cache_misses_total").value_or(-1), 0) << metrics;
   EXPECT_EQ(server.terminate(), 0);
+}
+
+TEST(FillMpi, KeyedOutputIsServedByAServerWithTheSameKey) {
+  // chihat-fill --band-key-file (one process: the key is read by every rank alike), then
+  // chihat-server with that key serves every band from disk; a server with another key refuses
+  // every file (MAC mismatch) and recomputes. A key file open to others stops chihat-fill.
+  const fs::path mesh = repository_mesh("tests/data/reference", "knight-1k.ply");
+  const int B = 8;
+  test::TempDir dir;
+  const fs::path models = dir.path() / "models", cache = dir.path() / "cache";
+  fs::create_directories(models);
+  fs::copy_file(mesh, models / "knight-1k.ply");
+  auto key_file = [&](const char* name, char fill, fs::perms mode) {
+    const fs::path path = dir.path() / name;
+    std::ofstream(path, std::ios::binary) << std::string(32, fill);
+    fs::permissions(path, mode);
+    return path.string();
+  };
+  const auto owner_only = fs::perms::owner_read | fs::perms::owner_write;
+  const std::string key = key_file("band.key", 'k', owner_only), other = key_file("other.key", 'o', owner_only);
+  const FillRun open = run_fill({mesh.string(), "--to", "2", "--cache-dir", cache.string(), "--band-key-file",
+                                 key_file("open.key", 'k', owner_only | fs::perms::group_read)},
+                                0);
+  EXPECT_EQ(open.code, 1) << open.output;
+  EXPECT_NE(open.output.find("mode 0640: readable or writable by group or others"), std::string::npos) << open.output;
+  const FillRun run = run_fill({mesh.string(), "--to", std::to_string(B), "--cache-dir", cache.string(),
+                                "--band-key-file", key},
+                               0);
+  ASSERT_EQ(run.code, 0) << run.output;
+  auto serve = [&](const std::string& with_key) {
+    test::ChildProcess server(test::command_line(
+        CHIHAT_SERVER_PATH, {"--models", models.string(), "--cache-dir", cache.string(), "--band-key-file", with_key,
+                             "--precompute-bands", "-1", "--no-calibrate", "--port", "0", "--listen", "127.0.0.1",
+                             "--log-level", "error"}));
+    const std::uint16_t port = server.wait_listening();
+    EXPECT_NE(port, 0) << "chihat-server did not print its listening line";
+    const auto answer = test::http_request(port, test::http::verb::get,
+                                           "/v1/models/knight-1k/bands?from=0&to=" + std::to_string(B));
+    EXPECT_EQ(answer.status(), 200u) << answer.response.body();
+    const std::string metrics = test::http_request(port, test::http::verb::get, "/metrics").response.body();
+    EXPECT_EQ(server.terminate(), 0);
+    return std::pair(test::metric(metrics, "chihat_cache_misses_total").value_or(-1),
+                     test::metric(metrics, "chihat_cache_corrupt_files_total").value_or(-1));
+  };
+  EXPECT_EQ(serve(key), std::pair(0.0, 0.0)) << "every band from chihat-fill's files";
+  EXPECT_EQ(serve(other), std::pair(B + 1.0, B + 1.0))
+      << "another key: every file refused (band 0 by the start-up probe, the others by the request), every band "
+         "recomputed";
 }
 
 #ifdef CHIHAT_FILL_HAS_REDIS

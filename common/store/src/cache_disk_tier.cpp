@@ -160,7 +160,8 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
   struct stat st {};
   std::string bytes;
   std::string reason;
-  const std::size_t expected = file_bytes(key_text.size(), band);
+  // The larger of the two layouts (with and without a MAC): decode tells which the file has.
+  const std::size_t expected = file_bytes(key_text.size(), band, true);
   bool read_ok = ::fstat(fd, &st) == 0;
   if (read_ok && !S_ISREG(st.st_mode)) {
     ::close(fd);
@@ -186,7 +187,7 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
     return nullptr;
   }
   EntryProblem problem = EntryProblem::kDamaged;
-  std::optional<BandValues> decoded = decode(bytes, key, key_text, band, problem, reason);
+  std::optional<BandValues> decoded = decode(bytes, key, key_text, band, options.band_key.get(), problem, reason);
   if (decoded && !within_bound_of_solid(key, key_text, *decoded, reason)) decoded.reset();
   if (!decoded) {
     const bool damaged = problem == EntryProblem::kDamaged;
@@ -202,14 +203,14 @@ BandPtr CoefficientCache::State::disk_load(const ModelKey& key, const std::strin
   ::utimensat(AT_FDCWD, path.c_str(), nullptr, 0);
   {
     std::lock_guard lock(mutex);
-    disk_touch_locked(name, expected);
+    disk_touch_locked(name, bytes.size());
   }
   return std::make_shared<const BandValues>(std::move(*decoded));
 }
 
 void CoefficientCache::State::disk_store(const ModelKey& key, const std::string& key_text, const std::string& digest,
                                          const BandValues& values) {
-  const Result<std::string> encoded = encode(key, key_text, values);
+  const Result<std::string> encoded = encode(key, key_text, values, options.band_key.get());
   if (!encoded) {
     report("coefficient cache: band " + std::to_string(values.band) + " of " + key_text + " not persisted (" +
            encoded.error().message + ")");

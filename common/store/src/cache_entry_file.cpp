@@ -7,6 +7,7 @@
 
 #include "chihat/bands/band_file.hpp"
 #include "chihat/bands/bands.hpp"
+#include "chihat/base/byte_io.hpp"
 
 namespace chihat::store_detail {
 namespace {
@@ -20,18 +21,20 @@ std::string file_name(const std::string& digest, int band) {
   return digest + "-" + std::to_string(band) + std::string(kFileSuffix);
 }
 
-std::size_t file_bytes(std::size_t key_length, int band) {
-  return band_file_size(BandEncoding::kFloat64, key_length, band, 1);
+std::size_t file_bytes(std::size_t key_length, int band, bool with_mac) {
+  return band_file_size(BandEncoding::kFloat64, key_length, band, 1, with_mac);
 }
 
-Result<std::string> encode(const ModelKey& key, const std::string& key_text, const BandValues& v) {
+Result<std::string> encode(const ModelKey& key, const std::string& key_text, const BandValues& v,
+                           const SecretKey* mac_key) {
   auto frame = ModelFrame::from(key.centre, key.period);
   if (!frame) return frame.error();
-  return encode_band_file(BandFileView{*frame, key_text, v.band, std::span(&v.values, 1), BandEncoding::kFloat64});
+  return encode_band_file(BandFileView{*frame, key_text, v.band, std::span(&v.values, 1), BandEncoding::kFloat64},
+                          mac_key);
 }
 
 std::optional<BandValues> decode(std::string_view in, const ModelKey& key, const std::string& key_text, int band,
-                                 EntryProblem& problem, std::string& reason) {
+                                 const SecretKey* mac_key, EntryProblem& problem, std::string& reason) {
   problem = EntryProblem::kDamaged;
   if (in.starts_with(kRetiredMagic)) {
     problem = EntryProblem::kRetiredLayout;
@@ -40,12 +43,15 @@ std::optional<BandValues> decode(std::string_view in, const ModelKey& key, const
   }
   // The size alone tells a truncated or extended file; the band file's own message says the same
   // at more length, so this one stays short.
-  if (const std::size_t expected = file_bytes(key_text.size(), band); in.size() != expected) {
+  // The layout the file says it has (a keyed one is a MAC longer); whether that layout is
+  // acceptable to this reader is the band file's decision below.
+  const bool keyed_layout = in.size() >= 12 && load_le<std::uint32_t>(in.data() + 8) == kKeyedBandFileVersion;
+  if (const std::size_t expected = file_bytes(key_text.size(), band, keyed_layout); in.size() != expected) {
     reason = "size " + std::to_string(in.size()) + " bytes, expected " + std::to_string(expected) +
              " (truncated or damaged)";
     return std::nullopt;
   }
-  auto file = decode_band_file_contents(in, "entry");
+  auto file = decode_band_file_contents(in, "entry", mac_key);
   if (!file) {
     reason = file.error().message.substr(std::string_view("entry: ").size());
     return std::nullopt;

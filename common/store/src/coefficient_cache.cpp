@@ -215,7 +215,7 @@ BandPtr CoefficientCache::State::shared_load(const ModelKey& key, const std::str
   if (!bytes) return nullptr;
   EntryProblem problem = EntryProblem::kDamaged;
   std::string reason;
-  std::optional<BandValues> decoded = decode(*bytes, key, key_text, band, problem, reason);
+  std::optional<BandValues> decoded = decode(*bytes, key, key_text, band, options.band_key.get(), problem, reason);
   if (!decoded) {
     {
       std::lock_guard lock(mutex);
@@ -229,7 +229,7 @@ BandPtr CoefficientCache::State::shared_load(const ModelKey& key, const std::str
 
 void CoefficientCache::State::shared_save(const ModelKey& key, const std::string& key_text, const std::string& digest,
                                           const BandValues& values) {
-  const Result<std::string> encoded = encode(key, key_text, values);
+  const Result<std::string> encoded = encode(key, key_text, values, options.band_key.get());
   if (!encoded) return;  // the disk tier reports values a band file refuses
   options.shared_store->save(file_name(digest, values.band), *encoded);
   std::lock_guard lock(mutex);

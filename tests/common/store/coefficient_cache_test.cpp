@@ -439,6 +439,93 @@ TEST(CoefficientCache, ForgedValuesAboveTheSolidsBoundAreRefused) {
   EXPECT_NE(log.lines[0].find("above the bound V/L^3"), std::string::npos) << log.lines[0];
 }
 
+// With a band key (issue 21): entries carry an HMAC; a forged entry of plausible values with a
+// recomputed SHA-1 — which the bound above lets through — is refused, and so are entries without
+// a MAC (an unkeyed cache's) and entries under another key. Each is reported, deleted, recomputed.
+TEST(CoefficientCache, WithABandKeyOnlyEntriesWithItsMacAreServed) {
+  TempDir dir;
+  const ModelSource s = source_of(small_mesh());
+  CacheOptions plain;
+  plain.disk_directory = dir.path();
+  CacheOptions keyed = plain;
+  keyed.band_key = std::make_shared<const SecretKey>(std::vector<std::uint8_t>(32, 0x11));
+  CacheOptions other_key = plain;
+  other_key.band_key = std::make_shared<const SecretKey>(std::vector<std::uint8_t>(32, 0x22));
+  std::vector<BandPtr> good;
+  {
+    CoefficientCache cache(plain);  // bands 0..2 without a MAC
+    ASSERT_TRUE(cache.bands(s, 0, 2));
+  }
+  {
+    CoefficientCache cache(other_key);  // band 3 under another key
+    ASSERT_TRUE(cache.bands(s, 3, 3));
+  }
+  {
+    CoefficientCache cache(keyed);  // band 4 under this key: forged below
+    auto r = cache.bands(s, 4, 5);
+    ASSERT_TRUE(r);
+  }
+  {
+    CoefficientCache reference(CacheOptions{});
+    auto r = reference.bands(s, 0, 5);
+    ASSERT_TRUE(r);
+    good = *r;
+  }
+  // Plausible values (half the true ones, within the bound of the solid), SHA-1 recomputed.
+  {
+    const auto path = band_file(dir.path(), s, 4);
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    in.close();
+    ASSERT_EQ(bytes.size(), 60 + model_key(s).text().size() + 16 + 16 * band_size(4) + 32 + 20);
+    const std::size_t first_value = bytes.size() - 20 - 32 - 16 * band_size(4);
+    const double half = 0.5 * good[4]->values[0].real();
+    std::memcpy(bytes.data() + first_value, &half, sizeof half);
+    const Sha1Digest digest = sha1(std::as_bytes(std::span<const char>(bytes.data(), bytes.size() - 20)));
+    std::memcpy(bytes.data() + bytes.size() - 20, digest.data(), digest.size());
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  {
+    // Without the key the forgery passes every check (what the key is for).
+    CoefficientCache unkeyed(plain);
+    BandPtr forged = unkeyed.find(model_key(s), 4);
+    ASSERT_NE(forged, nullptr);
+    EXPECT_NE(forged->values, good[4]->values);
+    EXPECT_EQ(unkeyed.stats().corrupt_files, 0u);
+  }
+  Diagnostics log;
+  keyed.diagnostics = log.sink();
+  CoefficientCache cache(keyed);
+  std::vector<BandOrigin> origins;
+  auto r = cache.bands(s, 0, 5, [&](int, BandOrigin o) { origins.push_back(o); });
+  ASSERT_TRUE(r);
+  for (int b = 0; b <= 5; ++b) EXPECT_EQ((*r)[b]->values, good[b]->values) << "band " << b << ": never a forged value";
+  EXPECT_EQ(origins, (std::vector<BandOrigin>{BandOrigin::kComputed, BandOrigin::kComputed, BandOrigin::kComputed,
+                                              BandOrigin::kComputed, BandOrigin::kComputed, BandOrigin::kDisk}));
+  EXPECT_EQ(cache.stats().corrupt_files, 5u);
+  ASSERT_EQ(log.lines.size(), 5u);
+  for (int b = 0; b <= 2; ++b) {
+    EXPECT_NE(log.lines[b].find(band_file(dir.path(), s, b).string() +
+                                ": damaged file (no MAC: a version 2 file, written without a band key"),
+              std::string::npos)
+        << log.lines[b];
+  }
+  for (int b = 3; b <= 4; ++b) {
+    EXPECT_NE(log.lines[b].find(band_file(dir.path(), s, b).string() + ": damaged file (MAC mismatch"),
+              std::string::npos)
+        << log.lines[b];
+    EXPECT_NE(log.lines[b].find("deleted, recomputing"), std::string::npos) << log.lines[b];
+  }
+  // Rewritten with this key's MAC: a second keyed cache reads all six from disk.
+  log.lines.clear();
+  CoefficientCache again(keyed);
+  origins.clear();
+  ASSERT_TRUE(again.bands(s, 0, 5, [&](int, BandOrigin o) { origins.push_back(o); }));
+  EXPECT_EQ(origins, std::vector<BandOrigin>(6, BandOrigin::kDisk));
+  EXPECT_TRUE(log.lines.empty());
+}
+
 TEST(CoefficientCache, DiskBudgetEvictsOldestFilesFirst) {
   const ModelSource s = source_of(small_mesh());
   std::vector<std::uintmax_t> file_size(6);

@@ -14,8 +14,9 @@
 // Disk layout: one file per (key, band), "<sha1(key text)>-<band>.chb", written atomically
 // (temporary file in the same directory, write, fsync, rename, fsync of the directory). Each is
 // a band file (band_file.hpp, the format of `chihat bands` too) holding that one band in float64,
-// the key's frame and the key text, SHA-1 checked.
-// A file that fails any check (size, magic, version, key, band, frame, checksum) is reported
+// the key's frame and the key text, SHA-1 checked, and with CacheOptions::band_key an HMAC of it
+// all (a forger without the key cannot write an entry this cache serves).
+// A file that fails any check (size, magic, version, key, band, frame, checksum, MAC) is reported
 // through CacheOptions::diagnostics, deleted, recomputed and rewritten; it is never served.
 // With CacheOptions::shared_store, a miss in memory and on disk reads the shared store next and,
 // absent there, takes its lease before computing (another process holding it: poll the store
@@ -53,6 +54,7 @@
 #include "chihat/store/shared_band_store.hpp"
 #include "chihat/mesh/mesh.hpp"
 #include "chihat/exact/model_frame.hpp"
+#include "chihat/base/hmac.hpp"
 #include "chihat/base/result.hpp"
 #include "chihat/mesh/selection.hpp"
 
@@ -136,6 +138,11 @@ struct CacheOptions {
   // A store shared with other processes, consulted after memory and disk and before computing,
   // with its leases as single flight across processes (shared_band_store.hpp); null: none.
   std::shared_ptr<SharedBandStore> shared_store;
+  // A key for the band files this cache writes and reads, disk and shared store alike: non-null,
+  // every entry written carries an HMAC-SHA-256 under it (band file version 3) and an entry read
+  // whose MAC is missing or wrong is damage (reported, deleted, recomputed, never served); null,
+  // entries carry the SHA-1 only and any MAC is ignored. docs/RELIABILITY.md, "Keyed band files".
+  std::shared_ptr<const SecretKey> band_key;
   // The planner's options (engines, fills, kept engines) when the cache makes its own planner;
   // its diagnostics default to the cache's.
   PlannerOptions planner;
