@@ -135,6 +135,45 @@ TEST_F(Replicas, ABandComputedByOneIsServedByTheOtherWithoutComputing) {
   EXPECT_EQ(metric(b->port(), "chihat_cache_disk_files"), 11);
 }
 
+// --band-key-file with a shared Redis (issue 21): replicas of one key share bands through it, each
+// entry carrying the key's MAC; a replica with another key refuses every entry (MAC mismatch),
+// computes the bands itself and serves the same values.
+TEST_F(Replicas, WithABandKeyOnlyReplicasOfTheSameKeyShareBands) {
+  auto key_file = [&](const char* name, char fill) {
+    const fs::path path = dir_.path() / name;
+    std::ofstream(path, std::ios::binary) << std::string(32, fill);
+    fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write);
+    return path.string();
+  };
+  const std::string key = key_file("band.key", 'k'), other = key_file("other.key", 'o');
+  auto keyed_replica = [&](const std::string& name, const std::string& file) {
+    std::vector<std::string> f = flags(name);
+    f.insert(f.end(), {"--band-key-file", file});
+    auto r = std::make_unique<test::ServerChild>(f, dir_ / (name + ".log"));
+    EXPECT_NE(r->port(), 0) << r->log();
+    return r;
+  };
+  auto a = keyed_replica("a", key);
+  auto b = keyed_replica("b", key);
+  auto c = keyed_replica("c", other);
+  const std::string target = "/v1/models/knight-1k/bands?from=0&to=10&encoding=float64";
+  const HttpResult first = http_request(a->port(), http::verb::get, target);
+  ASSERT_EQ(first.status(), 200u) << first.response.body();
+  const HttpResult same_key = http_request(b->port(), http::verb::get, target);
+  ASSERT_EQ(same_key.status(), 200u);
+  EXPECT_EQ(same_key.response.body(), first.response.body());
+  EXPECT_EQ(metric(b->port(), "chihat_cache_computed_coefficients_total"), 0);
+  EXPECT_EQ(metric(b->port(), "chihat_cache_shared_hits_total"), 11);
+  EXPECT_EQ(metric(b->port(), "chihat_cache_shared_damaged_total"), 0);
+  const HttpResult other_key = http_request(c->port(), http::verb::get, target);
+  ASSERT_EQ(other_key.status(), 200u);
+  EXPECT_EQ(other_key.response.body(), first.response.body()) << "computed again, the same values";
+  EXPECT_GT(metric(c->port(), "chihat_cache_computed_coefficients_total"), 0);
+  EXPECT_EQ(metric(c->port(), "chihat_cache_shared_hits_total"), 0);
+  EXPECT_GE(metric(c->port(), "chihat_cache_shared_damaged_total"), 11);
+  EXPECT_NE(c->log().find("refused (MAC mismatch (HMAC-SHA-256 of the first"), std::string::npos) << c->log();
+}
+
 TEST_F(Replicas, TwoColdReplicasComputeEachBandOnce) {
   auto a = replica("a");
   auto b = replica("b");
