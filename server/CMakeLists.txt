@@ -9,6 +9,7 @@ add_library(chihat_server_core STATIC
   core/catalog_record.cpp
   core/catalog_store.cpp
   core/compute_pool.cpp
+  core/final_mesh_cache.cpp
   core/rate_limiter.cpp
   core/metrics.cpp
   core/model_wire.cpp

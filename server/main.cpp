@@ -177,6 +177,18 @@ void add_limit_flags(CLI::App& app, ServerFlags& f) {
   g->add_option("--max-stream-rate", limits.max_stream_bytes_per_second, "Payload bytes/s cap per stream (0: none)")
       ->transform(CLI::AsSizeValue(false))
       ->capture_default_str();
+  g->add_option("--max-final-mesh-triangles", limits.max_final_mesh_triangles,
+                "Most triangles of a final mesh (StreamRequest.final_mesh); more is refused")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  g->add_option("--max-final-mesh-bytes", limits.max_final_mesh_bytes,
+                "Largest Draco encoding sent as a final mesh; a larger one ends its stream with an error")
+      ->transform(CLI::AsSizeValue(false))
+      ->capture_default_str();
+  g->add_option("--final-mesh-cache-bytes", limits.final_mesh_cache_bytes,
+                "Memory for recent final-mesh encodings, kept for repeated viewers (0: none)")
+      ->transform(CLI::AsSizeValue(false))
+      ->capture_default_str();
   g->add_option("--send-stall-timeout", f.send_stall_s, "Seconds a write may make no progress before the client is dropped")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

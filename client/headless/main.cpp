@@ -63,6 +63,8 @@ struct Args {
   bool no_simplify = false;
   std::size_t max_triangles = 0;
   bool no_normals = false;
+  bool final_mesh = false;
+  int final_mesh_bits = 0;
 };
 
 void usage_error(const std::string& message) {
@@ -95,7 +97,8 @@ void add_options(CLI::App& app, Args& a) {
   app.add_option("--encoding", a.encoding, "Band encoding on the wire")
       ->check(CLI::IsMember({"float64", "float32", "quantized16"}))
       ->capture_default_str();
-  app.add_option("--out", a.out, "Directory for the level files MODEL-bBBB.EXT (created; none: not written)");
+  app.add_option("--out", a.out,
+                 "Directory for the level files MODEL-bBBB.EXT and MODEL-final.EXT (created; none: not written)");
   app.add_flag("--json", a.json, "One JSON object per line instead of text");
   app.add_option("--reconnect", a.reconnect, "Reconnect and resume up to N times when the stream breaks")
       ->check(CLI::Range(0, 1000))
@@ -128,6 +131,30 @@ void add_options(CLI::App& app, Args& a) {
   app.add_option("--max-triangles", a.max_triangles, "Simplify each level further, to at most N triangles (0: no cap)")
       ->capture_default_str();
   app.add_flag("--no-normals", a.no_normals, "Write no vertex normals (default: from the field's gradient)");
+  app.add_flag("--final-mesh", a.final_mesh,
+               "After the last band, ask for the exact mesh (the model's, or the selection's triangles; Draco) and "
+               "write it as the final level MODEL-final.EXT");
+  app.add_option("--final-mesh-bits", a.final_mesh_bits,
+                 "Position bits of the final mesh: 0 lossless (every coordinate bit), 1..30 quantized (smaller)")
+      ->check(CLI::Range(0, 30))
+      ->capture_default_str();
+}
+
+// The final level's line (text or JSON).
+void report_final_mesh(bool json, const FinalMeshInfo& info, double ready, const std::string& file) {
+  const std::string bits = info.position_bits == 0 ? "lossless" : std::to_string(info.position_bits) + " bits";
+  if (json) {
+    nlohmann::json j = {{"event", "final_mesh"},         {"triangles", info.triangles},
+                        {"vertices", info.vertices},       {"draco_bytes", info.draco_bytes},
+                        {"position_bits", info.position_bits}, {"decode_seconds", info.decode_seconds},
+                        {"seconds_since_connect", ready},  {"file", file}};
+    std::cout << j.dump() << std::endl;
+  } else {
+    std::printf("final:    %zu triangles, %zu vertices, %llu Draco bytes (%s), decoded in %.3f s, %.3f s since connect%s%s\n",
+                info.triangles, info.vertices, static_cast<unsigned long long>(info.draco_bytes), bits.c_str(),
+                info.decode_seconds, ready, file.empty() ? "" : " -> ", file.c_str());
+    std::fflush(stdout);
+  }
 }
 
 // One line (text or JSON) for a level written.
@@ -236,6 +263,7 @@ int main(int argc, char** argv) {
   request.selection = std::move(*selection);
   request.max_bytes_per_second = a.rate;
   request.tolerance = a.tolerance;
+  if (a.final_mesh) request.final_mesh_bits = a.final_mesh_bits;
   // Levels report the time they were ready (written) since the request: the snapshot's clock
   // stops when the stream completes, and levels may still be built after that.
   const auto t0 = std::chrono::steady_clock::now();
@@ -308,6 +336,22 @@ int main(int argc, char** argv) {
     if (finished && scheduler->finished()) break;
   }
   const StreamSnapshot s = client.snapshot();
+  if (s.final_mesh) {
+    // The final level: the exact triangles, written after the reconstructed levels.
+    std::string file;
+    if (!a.out.empty()) {
+      const std::filesystem::path path = out_dir / (a.model + "-final." + a.format);
+      auto written = write_mesh(*client.final_mesh(), path);
+      if (!written) {
+        std::fprintf(stderr, "chihat-client: %s\n", written.error().message.c_str());
+        return kExitFailure;
+      }
+      file = path.string();
+    }
+    ++levels_written;
+    report_final_mesh(a.json, *s.final_mesh, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                      file);
+  }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report_complete(a.json, s, levels_written, total);
   client.stop();

@@ -6,6 +6,7 @@ add_library(chihat_wire STATIC
   src/selection.cpp
   src/model_info.cpp
   src/band.cpp
+  src/final_mesh.cpp
 )
 add_library(chihat::wire ALIAS chihat_wire)
 target_include_directories(chihat_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -39,6 +39,11 @@ inline constexpr std::chrono::seconds kDefaultKeepAliveTimeout{60};         // i
 inline constexpr std::chrono::seconds kDefaultWebSocketIdleTimeout{300};    // no frame from client
 inline constexpr std::chrono::milliseconds kDefaultShutdownTimeout{5000};   // drain on SIGTERM
 inline constexpr std::size_t kDefaultMaxSelectionItems = 100'000;           // indices + ranges
+// The final mesh (StreamRequest.final_mesh): a lossless Draco mesh is ~25 bytes per vertex
+// (docs/server.md), so the largest model (kDefaultMaxTrianglesPerModel, ~1M vertices) fits.
+inline constexpr std::size_t kDefaultMaxFinalMeshTriangles = kDefaultMaxTrianglesPerModel;
+inline constexpr std::size_t kDefaultMaxFinalMeshBytes = std::size_t{64} << 20;    // one FinalMesh's Draco bytes
+inline constexpr std::size_t kDefaultFinalMeshCacheBytes = std::size_t{256} << 20;  // recent encodings kept
 
 struct ServerLimits {
   int max_band = kDefaultMaxBand;  // <= kMaxSupportedBand
@@ -68,6 +73,12 @@ struct ServerLimits {
   std::chrono::milliseconds websocket_idle_timeout = kDefaultWebSocketIdleTimeout;
   std::chrono::milliseconds shutdown_timeout = kDefaultShutdownTimeout;
   std::size_t max_selection_items = kDefaultMaxSelectionItems;
+  // A stream asking for the final mesh of more triangles (the model's, or its selection's) is
+  // refused (kLimit); an encoding over max_final_mesh_bytes ends its stream with kLimit.
+  // final_mesh_cache_bytes bounds the encodings kept in memory for repeated viewers (0: none).
+  std::size_t max_final_mesh_triangles = kDefaultMaxFinalMeshTriangles;
+  std::size_t max_final_mesh_bytes = kDefaultMaxFinalMeshBytes;
+  std::size_t final_mesh_cache_bytes = kDefaultFinalMeshCacheBytes;
 };
 
 // An empty string when the limits are usable, otherwise what is wrong ("max_band 600 above the

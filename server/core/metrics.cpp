@@ -113,6 +113,16 @@ std::string render_metrics(const Metrics& m, const MetricsSnapshot& s, const Ser
       {"chihat_bands_sent_total", kCounter, "Band messages queued to WebSocket clients.", m.bands_sent.load()},
       {"chihat_band_payload_bytes_total", kCounter, "Payload bytes of Band messages sent.",
        m.band_payload_bytes.load()},
+      {"chihat_final_meshes_sent_total", kCounter, "FinalMesh messages queued to WebSocket clients.",
+       m.final_meshes_sent.load()},
+      {"chihat_final_mesh_bytes_total", kCounter, "Draco bytes of FinalMesh messages sent.", m.final_mesh_bytes.load()},
+      {"chihat_final_mesh_encodes_total", kCounter, "Final meshes Draco-encoded (not served from memory).",
+       m.final_mesh_encodes.load()},
+      {"chihat_final_mesh_encode_seconds_total", kCounter, "Wall-clock seconds spent encoding final meshes.",
+       static_cast<double>(m.final_mesh_encode_nanoseconds.load()) * 1e-9},
+      {"chihat_final_mesh_cache_hits_total", kCounter, "Final meshes served from the kept encodings.",
+       s.final_meshes.hits},
+      {"chihat_final_mesh_cache_bytes", kGauge, "Draco bytes of the kept final-mesh encodings.", s.final_meshes.bytes},
       {"chihat_compute_seconds_total", kCounter, "Wall-clock seconds spent computing bands.",
        static_cast<double>(m.compute_nanoseconds.load()) * 1e-9},
       {"chihat_bands_computed_total", kCounter, "Bands computed by this server (cache misses).",
@@ -195,6 +205,9 @@ std::string render_metrics(const Metrics& m, const MetricsSnapshot& s, const Ser
       {"chihat_limit_requests_per_second", kGauge, "Per-client request rate (0: unlimited).",
        limits.requests_per_second},
       {"chihat_limit_send_queue_bytes", kGauge, "Per-connection send queue bound.", limits.send_queue_bytes},
+      {"chihat_limit_max_final_mesh_triangles", kGauge, "Most triangles of a final mesh.",
+       limits.max_final_mesh_triangles},
+      {"chihat_limit_max_final_mesh_bytes", kGauge, "Largest final mesh's Draco bytes.", limits.max_final_mesh_bytes},
   };
   for (const auto& row : series) e.one(row.name, row.type, row.help, row.value);
   return e.take();

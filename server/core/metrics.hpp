@@ -14,6 +14,7 @@
 #include <string>
 
 #include "chihat/store/coefficient_cache.hpp"
+#include "core/final_mesh_cache.hpp"
 #include "core/limits.hpp"
 
 namespace chihat::server {
@@ -40,6 +41,10 @@ struct Metrics {
   std::atomic<std::uint64_t> streams_cancelled{0};
   std::atomic<std::uint64_t> bands_sent{0};               // WebSocket Band messages
   std::atomic<std::uint64_t> band_payload_bytes{0};
+  std::atomic<std::uint64_t> final_meshes_sent{0};        // WebSocket FinalMesh messages
+  std::atomic<std::uint64_t> final_mesh_bytes{0};         // their Draco bytes
+  std::atomic<std::uint64_t> final_mesh_encodes{0};       // Draco encodings run (not kept ones)
+  std::atomic<std::uint64_t> final_mesh_encode_nanoseconds{0};
   std::atomic<std::uint64_t> http_bands_served{0};
   std::atomic<std::uint64_t> compute_nanoseconds{0};      // wall time of bands computed here
   std::atomic<std::uint64_t> bands_computed{0};
@@ -70,6 +75,7 @@ struct SharedStoreStatus {
 struct MetricsSnapshot {
   SharedStoreStatus shared_store;
   CacheStats cache;
+  FinalMeshCacheStats final_meshes;
   std::size_t models = 0;
   std::size_t compute_queued = 0;
   std::size_t compute_running = 0;

@@ -12,6 +12,8 @@
 #endif
 
 #include "chihat/bands/bands.hpp"
+#include "chihat/mesh/draco_codec.hpp"
+#include "chihat/mesh/selection.hpp"
 
 namespace chihat::server {
 
@@ -30,6 +32,9 @@ std::string check_limits(const ServerLimits& limits) {
   }
   if (limits.max_client_message_bytes < 64) return "max_client_message_bytes must be at least 64";
   if (limits.send_queue_bytes < 1024) return "send_queue_bytes must be at least 1024";
+  if (limits.max_final_mesh_triangles < 1 || limits.max_final_mesh_bytes < 1) {
+    return "max_final_mesh_triangles and max_final_mesh_bytes must be at least 1";
+  }
   if (!(limits.requests_per_second >= 0) || !(limits.request_burst >= 1)) {
     return "requests_per_second must be >= 0 and request_burst >= 1";
   }
@@ -68,6 +73,7 @@ Service::Service(ServiceOptions options, LogSink log)
       streams_(options_.limits.max_streams, options_.limits.max_streams_per_address),
       connections_(options_.limits.max_connections, options_.limits.max_connections_per_address),
       cache_(std::make_unique<CoefficientCache>(cache_options(options_.cache))),
+      final_meshes_(options_.limits.final_mesh_cache_bytes),
       pool_(resolve_workers(options_.workers)) {
   catalog_.set_backend(options_.catalog_backend.get());
 }
@@ -189,6 +195,57 @@ BandPtr Service::stored_band(const Model& model, const ModelSource& source, int 
   return stored;
 }
 
+namespace {
+
+FinalMeshKey final_mesh_key(const ModelSource& source, int position_bits) {
+  return {source.content_hash, source.selection_hash, position_bits};
+}
+
+}  // namespace
+
+Result<FinalMeshPtr> Service::final_mesh(const Model& model, const ModelSource& source, int position_bits) {
+  auto encoded = final_meshes_.get(final_mesh_key(source, position_bits), [&]() -> Result<FinalMeshPtr> {
+    const auto start = std::chrono::steady_clock::now();
+    // A selection's final mesh is its own triangles, not the closed surface its bands come from.
+    const TriangleMesh selected = source.triangles ? selected_triangles(*source.mesh, *source.triangles) : TriangleMesh{};
+    const TriangleMesh& mesh = source.triangles ? selected : *source.mesh;
+    DracoCounts counts;
+    auto draco = encode_draco(mesh, {.position_bits = position_bits}, &counts);
+    if (!draco) return draco.error();
+    const auto elapsed = std::chrono::steady_clock::now() - start;
+    metrics_.final_mesh_encodes.fetch_add(1);
+    metrics_.final_mesh_encode_nanoseconds.fetch_add(
+        static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(elapsed).count()));
+    char line[256];
+    std::snprintf(line, sizeof line, "final mesh of %s%s: %zu triangles, %s, %zu Draco bytes in %.1f ms",
+                  model.id.c_str(), source.triangles ? " (selection)" : "", mesh.triangles.size(),
+                  position_bits == 0 ? "lossless" : (std::to_string(position_bits) + " bits").c_str(), draco->size(),
+                  std::chrono::duration<double>(elapsed).count() * 1000);
+    log(LogLevel::kDebug, line);
+    auto out = std::make_shared<wire::EncodedFinalMesh>();
+    out->draco = std::move(*draco);
+    out->vertices = counts.vertices;  // what the client decodes (Edgebreaker may split vertices)
+    out->triangles = counts.triangles;
+    out->position_bits = position_bits;
+    return FinalMeshPtr(std::move(out));
+  });
+  if (!encoded) return encoded.error();
+  const std::size_t limit = options_.limits.max_final_mesh_bytes;
+  if ((*encoded)->draco.size() > limit) {
+    return make_error(ErrorCode::kLimit, "final mesh of model '" + model.id + "': " +
+                                             std::to_string((*encoded)->draco.size()) + " Draco bytes (" +
+                                             std::to_string((*encoded)->triangles) +
+                                             " triangles) over this server's max_final_mesh_bytes " +
+                                             std::to_string(limit));
+  }
+  return encoded;
+}
+
+FinalMeshPtr Service::stored_final_mesh(const ModelSource& source, int position_bits) {
+  FinalMeshPtr kept = final_meshes_.find(final_mesh_key(source, position_bits));
+  return kept && kept->draco.size() <= options_.limits.max_final_mesh_bytes ? kept : nullptr;
+}
+
 void Service::mark_available(const Model& model, const ModelSource& source, int b) const {
   // Availability is about the model's current content: a source of a replaced model's old
   // content shares no key with it, and selections are not counted.
@@ -302,6 +359,7 @@ void Service::release_freed_memory() const {
 MetricsSnapshot Service::snapshot() const {
   MetricsSnapshot s;
   s.cache = cache_->stats();
+  s.final_meshes = final_meshes_.stats();
   s.models = catalog_.size();
   s.compute_queued = pool_.queued();
   s.compute_running = pool_.running();

@@ -21,6 +21,7 @@
 #include "chihat/base/result.hpp"
 #include "core/catalog.hpp"
 #include "core/compute_pool.hpp"
+#include "core/final_mesh_cache.hpp"
 #include "core/limits.hpp"
 #include "core/metrics.hpp"
 #include "core/rate_limiter.hpp"
@@ -92,6 +93,16 @@ class Service {
   // otherwise. Any thread (the store lane). O(band size) on a disk hit.
   BandPtr stored_band(const Model& model, const ModelSource& source, int b);
 
+  // The final mesh of `source` (a source of `model`: the whole model, or its selected triangles
+  // with only the vertices they use), Draco-encoded with `position_bits` (0 lossless): a kept
+  // encoding (FinalMeshCache, final_mesh_cache_bytes) or encoded on the calling thread — a
+  // computation thread only (O(T), ~0.1 s per 100k triangles, docs/server.md). kLimit when the
+  // encoding is over max_final_mesh_bytes; the triangle limit is the caller's (StreamProtocol).
+  Result<FinalMeshPtr> final_mesh(const Model& model, const ModelSource& source, int position_bits);
+  // The kept encoding, or null; never encodes. Any thread (the store lane). O(log entries).
+  FinalMeshPtr stored_final_mesh(const ModelSource& source, int position_bits);
+  FinalMeshCacheStats final_mesh_stats() const { return final_meshes_.stats(); }
+
   // Queues the background precomputation of bands 0..precompute_bands of `model` (none when
   // that option is -1). It plans once, then computes one step per background job (a band, or a
   // fill's first band), stopping when the model is replaced or removed or the server drains.
@@ -139,6 +150,7 @@ class Service {
   AddressShares connections_;
   ModelCatalog catalog_;
   std::unique_ptr<CoefficientCache> cache_;
+  FinalMeshCache final_meshes_;
   ComputePool pool_;  // last: its threads stop first, while everything they use still exists
 };
 

@@ -18,6 +18,7 @@ struct StreamWork {
   BandEncoding encoding = kDefaultBandEncoding;
   std::atomic<bool> cancelled{false};
   double fill_tolerance = 0;  // Service::fill_tolerance of the request
+  int final_mesh_bits = 0;    // StreamRequest.final_mesh_position_bits, when final_mesh is asked
   std::optional<ResolvedSource> resolved;
   // The plan of the bands still to come (Service::plan), made by the first job and again when
   // the stream's range grows past it (UpdateStreamRange).
@@ -37,6 +38,11 @@ Result<bool> BandJob::resolve() const {
 std::optional<Result<BandReady>> BandJob::run() const {
   if (work->cancelled) return std::nullopt;
   if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
+  if (final_mesh) {
+    auto mesh = service->final_mesh(*work->model, work->resolved->source, work->final_mesh_bits);
+    if (!mesh) return Result<BandReady>(mesh.error());
+    return final_message(*mesh);
+  }
   if (!work->plan || !work->plan->step_for(band) || !work->plan->step_for(last_band)) {
     auto plan = service->plan(*work->model, work->resolved->source, band, std::max(band, last_band));
     if (!plan) return Result<BandReady>(plan.error());
@@ -50,6 +56,11 @@ std::optional<Result<BandReady>> BandJob::run() const {
 std::optional<Result<BandReady>> BandJob::run_if_stored() const {
   if (work->cancelled) return std::nullopt;
   if (auto resolved = resolve(); !resolved) return Result<BandReady>(resolved.error());
+  if (final_mesh) {
+    FinalMeshPtr kept = service->stored_final_mesh(work->resolved->source, work->final_mesh_bits);
+    if (!kept) return std::nullopt;
+    return final_message(kept);
+  }
   BandPtr stored = service->stored_band(*work->model, work->resolved->source, band);
   if (!stored) return std::nullopt;
   return encoded(stored);
@@ -67,10 +78,25 @@ Result<BandReady> BandJob::encoded(const BandPtr& values) const {
   return ready;
 }
 
+Result<BandReady> BandJob::final_message(const FinalMeshPtr& mesh) const {
+  v1::ServerMessage message;
+  wire::fill_final_mesh(*mesh, work->model->id, work->resolved->wire_selection_hash, stream.id,
+                        *message.mutable_final_mesh());
+  BandReady ready;
+  ready.payload_bytes = mesh->draco.size();
+  ready.message = std::make_shared<const std::string>(message.SerializeAsString());
+  return ready;
+}
+
 namespace {
 
 std::shared_ptr<const std::string> serialized(const v1::ServerMessage& message) {
   return std::make_shared<const std::string>(message.SerializeAsString());
+}
+
+std::string stream_final_mesh_text(std::optional<int> bits) {
+  if (!bits) return {};
+  return *bits == 0 ? " + final mesh (lossless)" : " + final mesh (" + std::to_string(*bits) + " bits)";
 }
 
 double seconds_between(StreamProtocol::Clock::time_point from, StreamProtocol::Clock::time_point to) {
@@ -172,6 +198,15 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   if (!encoding) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, encoding.error().message);
   auto tolerance = service_.fill_tolerance(request.tolerance());
   if (!tolerance) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, tolerance.error().message);
+  auto final_mesh = wire::final_mesh_request(request);
+  if (!final_mesh) return refuse(v1::ERROR_CODE_INVALID_ARGUMENT, final_mesh.error().message);
+  // The model's count bounds a selection's: refused before any band rather than after the last.
+  if (*final_mesh && model->stats.triangles > limits.max_final_mesh_triangles) {
+    return refuse(v1::ERROR_CODE_LIMIT, "final mesh of model '" + model->id + "': " +
+                                            std::to_string(model->stats.triangles) +
+                                            " triangles, over this server's max_final_mesh_triangles " +
+                                            std::to_string(limits.max_final_mesh_triangles));
+  }
   auto selection = wire::selection_from_proto(request.selection());
   if (!selection) return refuse(wire::to_proto(selection.error().code), selection.error().message);
   SelectionOptions selection_options;
@@ -200,6 +235,8 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   stream.work->selection = std::move(*selection);
   stream.work->encoding = *encoding;
   stream.work->fill_tolerance = *tolerance;
+  stream.work->final_mesh_bits = final_mesh->value_or(0);
+  stream.final_mesh = final_mesh->has_value();
   stream.next_band = static_cast<int>(request.first_band());
   stream.last_band = static_cast<int>(request.last_band());
   stream.bytes_per_second = stream_rate(request.max_bytes_per_second());
@@ -209,7 +246,8 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   ++streams_opened_;
   log(LogLevel::kInfo, peer_ + " stream " + std::to_string(id) + " open: model " + model->id + " bands " +
                            std::to_string(request.first_band()) + ".." + std::to_string(request.last_band()) + " " +
-                           to_string(*encoding) + (request.has_selection() ? " (selection)" : ""));
+                           to_string(*encoding) + (request.has_selection() ? " (selection)" : "") +
+                           (stream_final_mesh_text(*final_mesh)));
   v1::ServerMessage info;
   fill_model_info(*model, limits.max_band, *info.mutable_model_info());
   send(serialized(info), true, out);
@@ -242,9 +280,13 @@ void StreamProtocol::update_stream(const v1::UpdateStreamRange& request, StreamA
                       nullptr, out);
   }
   Stream& stream = it->second;
+  const int previous_last = stream.last_band;
   stream.last_band = static_cast<int>(request.last_band());
   if (request.has_max_bytes_per_second()) stream.bytes_per_second = stream_rate(request.max_bytes_per_second());
-  if (stream.last_band < stream.next_band) return finish_stream(request.stream_id(), false, out);
+  // Below the next band ends the stream now, without a final mesh; an unchanged last band while
+  // the final mesh is on its way (every band sent) is no lowering and keeps it coming.
+  const bool unchanged_final = stream.final_mesh && stream.last_band == previous_last;
+  if (stream.last_band < stream.next_band && !unchanged_final) return finish_stream(request.stream_id(), false, out);
   schedule(request.stream_id(), out);
 }
 
@@ -262,7 +304,8 @@ void StreamProtocol::schedule(std::uint32_t id, StreamActions& out) {
   auto it = streams_.find(id);
   if (it == streams_.end() || finished()) return;
   Stream& stream = it->second;
-  if (stream.computing || stream.next_band > stream.last_band) return;
+  const bool bands_done = stream.next_band > stream.last_band;  // the final mesh's turn, if asked
+  if (stream.computing || (bands_done && !stream.final_mesh)) return;
   if (queued_bytes_ >= service_.limits().send_queue_bytes) {
     stream.waiting_for_queue = true;
     return;
@@ -273,7 +316,27 @@ void StreamProtocol::schedule(std::uint32_t id, StreamActions& out) {
     out.emplace_back(stream_action::ArmTimer{StreamRef{id, stream.serial}, stream.next_send});
     return;
   }
-  out.emplace_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, stream.next_band, stream.last_band, stream.work, &service_}});
+  if (bands_done && stream.final_message) return send_final_mesh(id, out);
+  // The final mesh's job carries the last band as its band (the one it follows).
+  out.emplace_back(stream_action::Submit{BandJob{StreamRef{id, stream.serial}, bands_done ? stream.last_band : stream.next_band,
+                                                 stream.last_band, stream.work, &service_, bands_done}});
+}
+
+// The final mesh leaves once its own bytes are paid for at the stream's rate (after the last
+// band's spacing), so a large mesh does not burst past the rate; then the stream ends.
+void StreamProtocol::send_final_mesh(std::uint32_t id, StreamActions& out) {
+  auto it = streams_.find(id);
+  if (it == streams_.end()) return;
+  Stream& stream = it->second;
+  stream.computing = false;
+  Metrics& metrics = service_.metrics();
+  metrics.final_meshes_sent.fetch_add(1);
+  metrics.final_mesh_bytes.fetch_add(stream.final_bytes);
+  char line[128];
+  std::snprintf(line, sizeof line, " stream %u: final mesh of %zu Draco bytes", id, stream.final_bytes);
+  log(LogLevel::kDebug, peer_ + line);
+  send(std::move(stream.final_message), false, out);
+  finish_stream(id, false, out);
 }
 
 StreamActions StreamProtocol::timer_fired(StreamRef ref) {
@@ -307,11 +370,24 @@ StreamActions StreamProtocol::band_computed(const BandJob& job, Result<BandReady
     fail_stream(id, wire::to_proto(e.code), e.message, out);
     return out;
   }
+  const auto now = now_();
+  if (job.final_mesh) {
+    // Kept even when an update raised the last band meanwhile: the mesh is the same whatever the
+    // range, and goes after the new last band.
+    stream.final_message = std::move(ready->message);
+    stream.final_bytes = ready->payload_bytes;
+    if (stream.bytes_per_second > 0) {
+      const auto cost = std::chrono::duration<double>(static_cast<double>(ready->payload_bytes) /
+                                                      static_cast<double>(stream.bytes_per_second));
+      stream.next_send = std::max(stream.next_send, now) + std::chrono::duration_cast<Clock::duration>(cost);
+    }
+    schedule(id, out);
+    return out;
+  }
   if (job.band != stream.next_band) {
     schedule(id, out);
     return out;
   }
-  const auto now = now_();
   Metrics& metrics = service_.metrics();
   metrics.bands_sent.fetch_add(1);
   metrics.band_payload_bytes.fetch_add(ready->payload_bytes);
@@ -330,7 +406,7 @@ StreamActions StreamProtocol::band_computed(const BandJob& job, Result<BandReady
     stream.next_send = std::max(stream.next_send, now) + std::chrono::duration_cast<Clock::duration>(spacing);
   }
   send(std::move(ready->message), false, out);
-  if (stream.next_band > stream.last_band) {
+  if (stream.next_band > stream.last_band && !stream.final_mesh) {
     finish_stream(id, false, out);
   } else {
     schedule(id, out);

@@ -12,7 +12,9 @@
 // streams per connection and per server, the rate limiter), every stream ending with exactly one
 // EndOfStream or one Error carrying its id, bands in increasing order with one in preparation per
 // stream, back-pressure (a stream asks for its next band only while fewer than send_queue_bytes
-// are queued; a control reply past twice that drops the client) and the per-stream byte rate.
+// are queued; a control reply past twice that drops the client), the per-stream byte rate, and
+// a requested FinalMesh after the last band and before EndOfStream (limits max_final_mesh_*; its
+// bytes paced by the stream's rate like a band's; none after a cancel or an early end).
 // Once it has asked for a close or a drop, or been told the transport is gone, it is finished:
 // it sends and schedules nothing more (a Close may still be followed by a Drop, for a write that
 // stalls in front of the close frame).
@@ -62,13 +64,17 @@ struct BandReady {
 struct StreamWork;  // what a stream's jobs share with the protocol (stream_protocol.cpp)
 
 // Band `band` of one stream: resolve its selection (first job only), take the band from the
-// cache or compute it, encode and serialize it. Jobs of one stream run one at a time.
+// cache or compute it, encode and serialize it. Or, with final_mesh, the stream's final mesh
+// (StreamRequest.final_mesh) after its last band `band`: the kept Draco encoding or a new one
+// (Service::final_mesh), serialized as a FinalMesh (BandReady::payload_bytes: its Draco bytes).
+// Jobs of one stream run one at a time.
 struct BandJob {
   StreamRef stream;
   int band = 0;
   int last_band = 0;  // the stream's last band when the job was submitted: what its plan covers
   std::shared_ptr<StreamWork> work;
   Service* service = nullptr;
+  bool final_mesh = false;  // the final mesh's job, not a band's
   // On a computation thread; nullopt when the stream ended before the job started (nothing to
   // report back). May take seconds.
   std::optional<Result<BandReady>> run() const;
@@ -80,6 +86,7 @@ struct BandJob {
  private:
   Result<bool> resolve() const;
   Result<BandReady> encoded(const BandPtr& values) const;
+  Result<BandReady> final_message(const FinalMeshPtr& mesh) const;
 };
 
 namespace stream_action {
@@ -153,6 +160,11 @@ class StreamProtocol {
     bool waiting_for_queue = false;
     std::uint32_t bands_sent = 0;
     std::uint64_t payload_bytes = 0;
+    // StreamRequest.final_mesh: after the last band, the final mesh's job, then (at the rate's
+    // time) its message, then EndOfStream. final_message holds it encoded until it may be sent.
+    bool final_mesh = false;
+    std::shared_ptr<const std::string> final_message;
+    std::size_t final_bytes = 0;
     Clock::time_point opened{};
     Clock::time_point next_send{};  // rate limit
   };
@@ -166,6 +178,7 @@ class StreamProtocol {
   void protocol_error(const std::string& message, StreamActions& out);
   void schedule(std::uint32_t id, StreamActions& out);
   void finish_stream(std::uint32_t id, bool cancelled, StreamActions& out);
+  void send_final_mesh(std::uint32_t id, StreamActions& out);
   void fail_stream(std::uint32_t id, v1::ErrorCode code, const std::string& message, StreamActions& out);
   void erase_stream(Streams::iterator it, StreamActions& out);
   void abandon(StreamActions* out);

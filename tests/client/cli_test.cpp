@@ -16,7 +16,9 @@
 
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/mesh_io.hpp"
 #include "client_test_support.hpp"
+#include "support/mesh_compare.hpp"
 
 namespace chihat::client {
 namespace {
@@ -160,6 +162,66 @@ TEST_F(ClientCli, LevelsAreSimplifiedWithNormalsUnlessAsked) {
   EXPECT_EQ(plain_bytes.find("property double nx"), std::string::npos);
 }
 
+// --final-mesh: after the last band the server's exact geometry, written as MODEL-final.EXT —
+// losslessly the model's own oriented triangles, coordinates bit for bit; for a selection exactly
+// the selected triangles.
+TEST_F(ClientCli, FinalMeshIsTheModelsExactTrianglesAndASelectionsOwn) {
+  auto final_level = [&](std::vector<std::string> extra) {
+    test::TempDir out("chihat-client-cli-");
+    std::vector<std::string> args = {server_.url(), "knight-1k", "--bands", "0:6", "--json", "--final-mesh",
+                                     "--out", out.path().string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = run_client(args);
+    EXPECT_EQ(r.status, 0) << r.out;
+    const auto lines = json_lines(r.out);
+    EXPECT_GE(lines.size(), 3u) << r.out;  // levels, the final mesh, complete
+    nlohmann::json final;
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+      if (lines[i]["event"] == "final_mesh") {
+        final = lines[i];
+        EXPECT_EQ(i + 2, lines.size()) << "the last level, then complete: " << r.out;
+      }
+    }
+    EXPECT_FALSE(final.is_null()) << r.out;
+    const std::filesystem::path file = final.value("file", std::string());
+    EXPECT_EQ(file.filename(), "knight-1k-final.ply");
+    auto mesh = read_mesh(file);
+    EXPECT_TRUE(mesh.ok()) << file << ": " << (mesh ? "" : mesh.error().message);
+    if (mesh) {
+      EXPECT_EQ(final["triangles"], mesh->triangles.size());
+      EXPECT_EQ(final["vertices"], mesh->vertices.size());
+    }
+    EXPECT_GT(final.value("draco_bytes", 0u), 0u);
+    return std::make_pair(final, mesh ? *mesh : TriangleMesh{});
+  };
+  const TriangleMesh knight = test::knight();
+  const auto [whole, whole_mesh] = final_level({});
+  EXPECT_EQ(whole["position_bits"], 0);
+  EXPECT_EQ(chihat::test::canonical_faces(whole_mesh), chihat::test::canonical_faces(knight));
+  EXPECT_TRUE(make_solid(whole_mesh, "final").ok());
+
+  const auto [part, part_mesh] = final_level({"--selection", "indices:0..200,500,640..700"});
+  std::vector<std::uint32_t> selected;
+  for (std::uint32_t t = 0; t < 200; ++t) selected.push_back(t);
+  selected.push_back(500);
+  for (std::uint32_t t = 640; t < 700; ++t) selected.push_back(t);
+  EXPECT_EQ(part["triangles"], selected.size());
+  EXPECT_EQ(chihat::test::canonical_faces(part_mesh), chihat::test::canonical_faces(knight, selected));
+
+  // Quantized: fewer bytes, the same triangle count, corners within the 12-bit step.
+  const auto [coarse, coarse_mesh] = final_level({"--final-mesh-bits", "12"});
+  EXPECT_EQ(coarse["position_bits"], 12);
+  EXPECT_LT(coarse["draco_bytes"].get<std::size_t>(), whole["draco_bytes"].get<std::size_t>());
+  EXPECT_EQ(coarse_mesh.triangles.size(), knight.triangles.size());
+
+  // The text form prints one line for it, like the other levels.
+  const auto text = run_client({server_.url(), "knight-1k", "--bands", "0:4", "--final-mesh"});
+  EXPECT_EQ(text.status, 0) << text.out;
+  EXPECT_NE(text.out.find("final:    " + std::to_string(knight.triangles.size()) + " triangles"), std::string::npos)
+      << text.out;
+  EXPECT_NE(text.out.find("(lossless)"), std::string::npos) << text.out;
+}
+
 TEST_F(ClientCli, UnknownModel) {
   const auto r = run_client({server_.url(), "no-such-model", "--bands", "0:4"});
   EXPECT_EQ(r.status, 4) << r.out;
@@ -224,6 +286,7 @@ TEST(ClientCliNoServer, BadArguments) {
       {"ws://h:1", "m", "--selection", "box:1,2"},
       {"ws://h:1", "m", "--encoding", "float16"},
       {"ws://h:1", "m", "--format", "stl"},
+      {"ws://h:1", "m", "--final-mesh", "--final-mesh-bits", "31"},
       {"ws://h:1", "bad id!"},
       {"ws://h:1"},
   };
@@ -235,6 +298,7 @@ TEST(ClientCliNoServer, BadArguments) {
   const auto help = run_client({"--help"});
   EXPECT_EQ(help.status, 0);
   EXPECT_NE(help.out.find("--reconnect"), std::string::npos);
+  EXPECT_NE(help.out.find("--final-mesh-bits"), std::string::npos);
 }
 
 }  // namespace

@@ -14,7 +14,9 @@
 #include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "core/stream_protocol.hpp"
+#include "chihat/wire/final_mesh.hpp"
 #include "support/client_messages.hpp"
+#include "support/mesh_compare.hpp"
 #include "server_test_support.hpp"
 
 namespace chihat::server {
@@ -567,6 +569,208 @@ TEST_F(StreamProtocolTest, RefusedJobFailsTheStreamAndStallOrTransportLossEndIt)
   EXPECT_TRUE(other.protocol.finished());
   EXPECT_EQ(open_slots(), 0);
   EXPECT_TRUE(other.protocol.send_stalled().empty()) << "a cut transport is not dropped twice";
+}
+
+// ---- the final mesh (StreamRequest.final_mesh) ----
+
+v1::ClientMessage final_mesh_request(std::uint32_t id, std::uint32_t first, std::uint32_t last, int bits = 0,
+                                     const char* model = kModel) {
+  v1::ClientMessage m = stream_request(id, first, last, model);
+  wire::set_final_mesh_request(bits, *m.mutable_stream_request());
+  return m;
+}
+
+TriangleMesh decoded(const v1::ServerMessage& m, int bits) {
+  EXPECT_EQ(m.kind_case(), v1::ServerMessage::kFinalMesh) << m.ShortDebugString().substr(0, 200);
+  auto mesh = wire::final_mesh_from_proto(m.final_mesh(), bits, MeshLimits{});
+  EXPECT_TRUE(mesh.ok()) << (mesh ? "" : mesh.error().message);
+  return mesh ? *mesh : TriangleMesh{};
+}
+
+TEST_F(StreamProtocolTest, FinalMeshComesAfterTheLastBandBeforeEndOfStreamAndIsKeptForTheNextViewer) {
+  Driver& d = *driver_;
+  d.client(final_mesh_request(3, 0, 3));
+  d.run_jobs();
+  auto got = d.take();
+  ASSERT_EQ(got.size(), 7u);  // ModelInfo, bands 0..3, FinalMesh, EndOfStream
+  std::uint64_t payload = 0;
+  for (std::size_t i = 1; i <= 4; ++i) {
+    ASSERT_EQ(got[i].kind_case(), v1::ServerMessage::kBand);
+    payload += got[i].band().payload().size();
+  }
+  const v1::FinalMesh final = got[5].final_mesh();  // a copy: `got` is taken again below
+  EXPECT_EQ(final.stream_id(), 3u);
+  EXPECT_EQ(final.model_id(), kModel);
+  EXPECT_EQ(final.selection_hash(), "");
+  EXPECT_EQ(final.position_bits(), 0u);
+  const ModelPtr model = service_->catalog().find(kModel);
+  EXPECT_EQ(chihat::test::canonical_faces(decoded(got[5], 0)), chihat::test::canonical_faces(*model->mesh)) << "lossless: exact";
+  ASSERT_EQ(got[6].kind_case(), v1::ServerMessage::kEndOfStream);
+  EXPECT_EQ(got[6].end_of_stream().bands_sent(), 4u);
+  EXPECT_EQ(got[6].end_of_stream().bytes_sent(), payload) << "band payloads only, as in protocol 1.0";
+  EXPECT_EQ(service_->metrics().final_meshes_sent.load(), 1u);
+  EXPECT_EQ(service_->metrics().final_mesh_bytes.load(), final.draco().size());
+  EXPECT_EQ(service_->metrics().final_mesh_encodes.load(), 1u);
+
+  // The next viewer's job finds the encoding kept: the store lane answers, nothing is encoded.
+  d.client(final_mesh_request(4, 3, 3));
+  d.run_one();  // band 3
+  ASSERT_EQ(d.jobs.size(), 1u);
+  EXPECT_TRUE(d.jobs.front().final_mesh);
+  auto kept = d.jobs.front().run_if_stored();
+  ASSERT_TRUE(kept && kept->ok());
+  d.run_jobs();
+  got = d.take();
+  ASSERT_EQ(got.size(), 4u);
+  EXPECT_EQ(got[2].final_mesh().draco(), final.draco());
+  EXPECT_EQ(service_->metrics().final_mesh_encodes.load(), 1u);
+  EXPECT_EQ(service_->final_mesh_stats().entries, 1u);
+
+  // Another bit count is another encoding: quantized, within its step of the exact corners.
+  d.client(final_mesh_request(5, 0, 0, 12));
+  d.run_jobs();
+  got = d.take();
+  ASSERT_EQ(got.size(), 4u);
+  EXPECT_EQ(got[2].final_mesh().position_bits(), 12u);
+  EXPECT_EQ(decoded(got[2], 12).triangles.size(), model->mesh->triangles.size());
+  EXPECT_EQ(service_->metrics().final_mesh_encodes.load(), 2u);
+}
+
+TEST_F(StreamProtocolTest, FinalMeshOfASelectionIsExactlyItsTriangles) {
+  Driver& d = *driver_;
+  v1::ClientMessage request = final_mesh_request(2, 0, 2, 0, "knight-1k");
+  auto* list = request.mutable_stream_request()->mutable_selection()->mutable_triangles();
+  for (std::uint32_t t : {7u, 3u, 500u, 501u}) list->add_indices(t);
+  auto* range = list->add_ranges();
+  range->set_begin(100);
+  range->set_end(300);
+  d.client(request);
+  d.run_jobs();
+  auto got = d.take();
+  ASSERT_EQ(got.size(), 6u);  // ModelInfo, bands 0..2, FinalMesh, EndOfStream
+  const v1::FinalMesh& final = got[4].final_mesh();
+  EXPECT_FALSE(final.selection_hash().empty());
+  EXPECT_EQ(final.selection_hash(), got[1].band().selection_hash());
+  std::vector<std::uint32_t> selected = {3, 7, 500, 501};
+  for (std::uint32_t t = 100; t < 300; ++t) selected.push_back(t);
+  const TriangleMesh mesh = decoded(got[4], 0);
+  EXPECT_EQ(final.triangle_count(), selected.size());
+  const ModelPtr model = service_->catalog().find("knight-1k");
+  EXPECT_EQ(chihat::test::canonical_faces(mesh), chihat::test::canonical_faces(*model->mesh, selected));
+  EXPECT_LT(mesh.vertices.size(), model->mesh->vertices.size()) << "only the vertices the selection uses";
+}
+
+TEST_F(StreamProtocolTest, NoFinalMeshAfterACancelOrAnEarlyEnd) {
+  Driver& d = *driver_;
+  // Cancelled while the final mesh's job is out: its result is dropped.
+  d.client(final_mesh_request(1, 0, 1));
+  d.run_one();
+  d.run_one();
+  ASSERT_EQ(d.jobs.size(), 1u);
+  const BandJob final_job = d.jobs.front();
+  EXPECT_TRUE(final_job.final_mesh);
+  EXPECT_EQ(final_job.band, 1) << "it carries the band it follows";
+  d.jobs.clear();
+  d.take();
+  d.client(cancel(1));
+  auto got = d.take();
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_TRUE(got[0].end_of_stream().cancelled());
+  EXPECT_FALSE(final_job.run().has_value());
+
+  // Lowered below the next band: ends at once, no final mesh.
+  d.client(final_mesh_request(2, 0, 6));
+  d.run_one();  // band 0
+  d.jobs.clear();
+  d.take();
+  d.client(update(2, 0));
+  got = d.take();
+  ASSERT_EQ(got.size(), 1u);
+  ASSERT_EQ(got[0].kind_case(), v1::ServerMessage::kEndOfStream);
+  EXPECT_EQ(got[0].end_of_stream().bands_sent(), 1u);
+
+  // Raised while the final mesh is being encoded: the new bands, then the mesh. An unchanged
+  // last band once every band is sent lowers nothing: the mesh still comes.
+  d.client(final_mesh_request(3, 0, 1));
+  d.run_one();
+  d.run_one();
+  ASSERT_TRUE(d.jobs.front().final_mesh);
+  d.client(update(3, 2));
+  d.run_one();  // the final mesh, held
+  ASSERT_EQ(d.jobs.size(), 1u);
+  EXPECT_FALSE(d.jobs.front().final_mesh);
+  EXPECT_EQ(d.jobs.front().band, 2);
+  d.run_one();  // band 2, then the held mesh
+  got = d.take();
+  ASSERT_EQ(got.size(), 6u);
+  EXPECT_EQ(got[3].band().band(), 2u);
+  EXPECT_EQ(got[4].kind_case(), v1::ServerMessage::kFinalMesh);
+  EXPECT_EQ(got[5].end_of_stream().bands_sent(), 3u);
+  d.client(final_mesh_request(4, 0, 0));
+  d.run_one();
+  d.client(update(4, 0));
+  d.run_jobs();
+  got = d.take();
+  ASSERT_EQ(got.size(), 4u);
+  EXPECT_EQ(got[2].kind_case(), v1::ServerMessage::kFinalMesh);
+  EXPECT_EQ(service_->metrics().final_meshes_sent.load(), 2u);
+}
+
+TEST_F(StreamProtocolTest, FinalMeshLimitsAndBadBitsAreErrors) {
+  auto bad_bits = final_mesh_request(1, 0, 1);
+  bad_bits.mutable_stream_request()->set_final_mesh_position_bits(31);
+  expect_refusal(bad_bits, v1::ERROR_CODE_INVALID_ARGUMENT);
+  // Bits without final_mesh ask for nothing and are not checked.
+  auto bits_only = stream_request(2, 0, 0);
+  bits_only.mutable_stream_request()->set_final_mesh_position_bits(99);
+  driver_->client(bits_only);
+  driver_->run_jobs();
+  auto got = driver_->take();
+  ASSERT_EQ(got.size(), 3u);
+  EXPECT_EQ(got[2].kind_case(), v1::ServerMessage::kEndOfStream);
+
+  restart([](ServerLimits& limits) { limits.max_final_mesh_triangles = 3; });
+  expect_refusal(final_mesh_request(1, 0, 1), v1::ERROR_CODE_LIMIT);  // the tetrahedron has 4
+
+  Driver& d = restart([](ServerLimits& limits) { limits.max_final_mesh_bytes = 16; });
+  d.client(final_mesh_request(5, 0, 1));
+  d.run_jobs();
+  got = d.take();
+  ASSERT_EQ(got.size(), 4u);  // ModelInfo, bands 0 and 1, the Error that ends the stream
+  expect_error(got[3], v1::ERROR_CODE_LIMIT, 5u);
+  EXPECT_NE(got[3].error().message().find("max_final_mesh_bytes 16"), std::string::npos) << got[3].error().message();
+  EXPECT_EQ(d.protocol.open_streams(), 0u);
+  EXPECT_EQ(open_slots(), 0);
+}
+
+TEST_F(StreamProtocolTest, FinalMeshWaitsForItsOwnBytesAtTheStreamRate) {
+  Driver& d = *driver_;
+  auto request = final_mesh_request(6, 2, 2);
+  request.mutable_stream_request()->set_max_bytes_per_second(1'000);
+  d.client(request);
+  d.run_one();  // band 2 at once; its spacing holds the final mesh's job
+  auto got = d.take();
+  ASSERT_EQ(got.size(), 2u);
+  const auto per_byte = [](std::size_t bytes) {
+    return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(static_cast<double>(bytes) / 1'000.0));
+  };
+  const Clock::time_point band_sent = d.now;
+  ASSERT_TRUE(d.timer.has_value());
+  EXPECT_EQ(d.timer->deadline, band_sent + per_byte(got[1].band().payload().size()));
+  d.now = d.timer->deadline;
+  d.fire_timer();
+  ASSERT_EQ(d.jobs.size(), 1u);
+  d.run_one();  // encoded: it leaves once its own bytes are paid for
+  EXPECT_TRUE(d.take().empty());
+  ASSERT_TRUE(d.timer.has_value());
+  const std::size_t draco = service_->final_mesh_stats().bytes;
+  EXPECT_EQ(d.timer->deadline, d.now + per_byte(draco));
+  d.now = d.timer->deadline;
+  d.fire_timer();
+  got = d.take();
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].final_mesh().draco().size(), draco);
+  EXPECT_EQ(got[1].kind_case(), v1::ServerMessage::kEndOfStream);
 }
 
 }  // namespace

@@ -69,6 +69,11 @@ Result<std::uint64_t> StreamClient::request(StreamRequestOptions request) {
                                                        std::to_string(kMaxSupportedBand));
   }
   if (auto ok = validate(request.selection); !ok) return ok.error();
+  if (request.final_mesh_bits && (*request.final_mesh_bits < 0 || *request.final_mesh_bits > wire::kMaxFinalMeshPositionBits)) {
+    return make_error(ErrorCode::kInvalidArgument, "final mesh position bits " + std::to_string(*request.final_mesh_bits) +
+                                                       ": 0 (lossless) or 1.." +
+                                                       std::to_string(wire::kMaxFinalMeshPositionBits));
+  }
   Impl& impl = *impl_;
   std::uint64_t gen = 0;
   {
@@ -84,6 +89,7 @@ Result<std::uint64_t> StreamClient::request(StreamRequestOptions request) {
     fresh.encoding = request.encoding;
     impl.snap = std::move(fresh);
     impl.bands.clear();
+    impl.final_mesh.reset();
     impl.frame.reset();
     impl.started_at = Clock::now();
     impl.ended_at.reset();
@@ -175,6 +181,11 @@ std::optional<ModelBands> StreamClient::bands_through(int band) const {
     }
   }
   return out;
+}
+
+std::shared_ptr<const TriangleMesh> StreamClient::final_mesh() const {
+  std::lock_guard lock(impl_->m);
+  return impl_->final_mesh;
 }
 
 }  // namespace chihat::client

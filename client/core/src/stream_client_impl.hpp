@@ -14,7 +14,7 @@
 // they need no lock; `m` guards the rest, which other threads read.
 //
 // A request is a small state machine:
-//   connect -> GetModelInfo -> ModelInfo -> StreamRequest -> Band... -> EndOfStream
+//   connect -> GetModelInfo -> ModelInfo -> StreamRequest -> Band... [-> FinalMesh] -> EndOfStream
 // and on a broken connection, when reconnects are left, backoff -> connect -> GetModelInfo ->
 // StreamRequest from the first band not yet complete.
 
@@ -88,6 +88,10 @@ struct Active {
   std::string content_hash;
   std::string selection_hash;
   bool have_selection_hash = false;
+  bool have_final_mesh = false;  // the asked-for FinalMesh arrived
+  // A resume after every band but before the final mesh asks again from the last band, which
+  // arrives a second time and is skipped.
+  bool repeat_last_band = false;
 };
 
 }  // namespace stream_detail
@@ -115,6 +119,7 @@ struct StreamClient::Impl {
   std::uint64_t generations = 0;
   StreamSnapshot snap;
   std::vector<std::vector<std::complex<double>>> bands;  // index = band; empty until received
+  std::shared_ptr<const TriangleMesh> final_mesh;  // of the current generation, once received
   std::optional<ModelFrame> frame;
   Clock::time_point started_at{};
   std::optional<Clock::time_point> ended_at;
@@ -159,7 +164,9 @@ struct StreamClient::Impl {
   void on_message(const std::string& bytes, bool text);
   void on_info(const v1::ModelInfo& info);
   void on_band(const v1::Band& band);
+  void on_final_mesh(const v1::FinalMesh& message);
   void on_end(const v1::EndOfStream& end);
+  bool wants_final_mesh() const { return active.req.final_mesh_bits.has_value() && !active.have_final_mesh; }
   void on_error(const v1::Error& error);
 
   // ---- the connection (stream_client_connection.cpp) ----

@@ -4,6 +4,8 @@
 // connection, because nothing later on it could be trusted either.
 
 #include <algorithm>
+#include <chrono>
+#include <memory>
 #include <string>
 
 #include "chihat/bands/bands.hpp"
@@ -101,6 +103,7 @@ void StreamClient::Impl::on_message(const std::string& bytes, bool text) {
     case v1::ServerMessage::kBand: return on_band(msg.band());
     case v1::ServerMessage::kEndOfStream: return on_end(msg.end_of_stream());
     case v1::ServerMessage::kError: return on_error(msg.error());
+    case v1::ServerMessage::kFinalMesh: return on_final_mesh(msg.final_mesh());
     case v1::ServerMessage::KIND_NOT_SET:
       return;  // a newer message kind (proto/README.md: v1 peers ignore what they do not know)
   }
@@ -148,7 +151,8 @@ void StreamClient::Impl::on_info(const v1::ModelInfo& info) {
     frame = *model_frame;
   });
   if (!applied) return;
-  if (active.next_band > active.last) return complete();  // everything arrived before the break
+  // Everything arrived before the break (a final mesh still missing is asked for again).
+  if (active.next_band > active.last && !wants_final_mesh()) return complete();
   open_stream();
 }
 
@@ -158,12 +162,15 @@ void StreamClient::Impl::open_stream() {
   active.stream_id = ++conn->last_issued;
   r->set_stream_id(active.stream_id);
   r->set_model_id(active.req.model_id);
-  r->set_first_band(static_cast<std::uint32_t>(active.next_band));
+  // Only a missing final mesh is left after a break: the last band once more, then the mesh.
+  active.repeat_last_band = active.next_band > active.last;
+  r->set_first_band(static_cast<std::uint32_t>(std::min(active.next_band, active.last)));
   r->set_last_band(static_cast<std::uint32_t>(active.last));
   if (!active.req.selection.is_all()) wire::to_proto(active.req.selection, *r->mutable_selection());
   r->set_encoding(wire::to_proto(active.req.encoding));
   r->set_max_bytes_per_second(active.req.max_bytes_per_second);
   r->set_tolerance(active.req.tolerance);
+  wire::set_final_mesh_request(active.req.final_mesh_bits, *r);
   active.phase = Phase::kStreaming;
   send(msg.SerializeAsString());
   set_state(StreamState::kStreaming, "streaming bands " + std::to_string(active.next_band) + ".." +
@@ -181,6 +188,10 @@ void StreamClient::Impl::on_band(const v1::Band& band) {
   if (band.model_id() != active.req.model_id) {
     return protocol_error(name + ": model '" + wire::printable_excerpt(band.model_id()) + "', requested '" +
                           active.req.model_id + "'");
+  }
+  if (active.repeat_last_band && b == active.last) {
+    active.repeat_last_band = false;  // held already: the resume asked for it only to get the final mesh
+    return;
   }
   if (b != active.next_band) {
     return protocol_error(name + " out of order: expected band " + std::to_string(active.next_band));
@@ -223,13 +234,61 @@ void StreamClient::Impl::on_band(const v1::Band& band) {
   });
 }
 
+void StreamClient::Impl::on_final_mesh(const v1::FinalMesh& message) {
+  const std::uint32_t id = message.stream_id();
+  if (active.phase != Phase::kStreaming || id != active.stream_id) {
+    if (issued(id)) return;  // a cancelled stream's
+    return protocol_error("a final mesh for stream " + std::to_string(id) + ", which this client never opened");
+  }
+  if (!active.req.final_mesh_bits) return protocol_error("a final mesh, which this stream did not ask for");
+  if (active.have_final_mesh) return protocol_error("a second final mesh");
+  if (active.next_band <= active.last || active.repeat_last_band) {
+    return protocol_error("the final mesh before band " + std::to_string(std::min(active.next_band, active.last)));
+  }
+  if (message.model_id() != active.req.model_id) {
+    return protocol_error("final mesh: model '" + wire::printable_excerpt(message.model_id()) + "', requested '" +
+                          active.req.model_id + "'");
+  }
+  if (message.selection_hash() != active.selection_hash) {
+    return protocol_error("final mesh: selection hash differs from the bands'");
+  }
+  std::size_t model_triangles = 0;
+  {
+    std::lock_guard lock(m);
+    if (snap.model) model_triangles = static_cast<std::size_t>(snap.model->triangles);
+  }
+  // The model's counts bound what decoding may allocate; the whole model is exactly its triangles.
+  MeshLimits limits;
+  limits.max_triangles = model_triangles;
+  limits.max_vertices = 3 * model_triangles;
+  limits.max_file_bytes = options.max_message_bytes;
+  const auto start = Clock::now();
+  auto mesh = wire::final_mesh_from_proto(message, *active.req.final_mesh_bits, limits);
+  if (!mesh) return protocol_error(mesh.error().message);
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  if (message.selection_hash().empty() && mesh->triangles.size() != model_triangles) {
+    return protocol_error("final mesh: " + std::to_string(mesh->triangles.size()) + " triangles, the model has " +
+                          std::to_string(model_triangles));
+  }
+  active.have_final_mesh = true;
+  FinalMeshInfo info{mesh->triangles.size(), mesh->vertices.size(), message.draco().size(),
+                     static_cast<int>(message.position_bits()), seconds};
+  auto shared = std::make_shared<const TriangleMesh>(std::move(*mesh));
+  update(active.gen, ClientEvent::Kind::kFinalMesh, active.last, [&] {
+    final_mesh = std::move(shared);
+    snap.final_mesh = info;
+    snap.message = "received the final mesh: " + std::to_string(info.triangles) + " triangles";
+  });
+}
+
 void StreamClient::Impl::complete() {
   active.phase = Phase::kNone;
   active.stream_id = 0;
   update(active.gen, ClientEvent::Kind::kState, -1, [&] {
     snap.state = StreamState::kComplete;
     snap.message = "complete: bands " + std::to_string(snap.bands.first) + ".." + std::to_string(snap.bands.last) +
-                   ", " + std::to_string(snap.coefficients) + " coefficients";
+                   ", " + std::to_string(snap.coefficients) + " coefficients" +
+                   (snap.final_mesh ? ", final mesh of " + std::to_string(snap.final_mesh->triangles) + " triangles" : "");
   });
 }
 
@@ -247,6 +306,7 @@ void StreamClient::Impl::on_end(const v1::EndOfStream& end) {
     return protocol_error("the stream ended before band " + std::to_string(active.next_band) + " (requested up to " +
                           std::to_string(active.last) + ")");
   }
+  if (wants_final_mesh()) return protocol_error("the stream ended without the final mesh it asked for");
   complete();
 }
 

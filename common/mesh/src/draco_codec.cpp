@@ -10,7 +10,7 @@
 
 namespace chihat {
 
-Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options) {
+Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options, DracoCounts* counts) {
   if (options.position_bits < 0 || options.position_bits > 30) {
     return make_error(ErrorCode::kInvalidArgument, "draco: position bits must be 0 (lossless) or 1..30, got " +
                                                        std::to_string(options.position_bits));
@@ -55,10 +55,12 @@ Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& o
   draco::Encoder encoder;
   encoder.SetSpeedOptions(options.speed, options.speed);
   encoder.SetEncodingMethod(draco::MESH_EDGEBREAKER_ENCODING);
+  if (counts) encoder.SetTrackEncodedProperties(true);  // what the decoder will see (DracoCounts)
   if (!lossless) encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, options.position_bits);
   draco::EncoderBuffer buffer;
   const draco::Status status = encoder.EncodeMeshToBuffer(out, &buffer);
   if (!status.ok()) return make_error(ErrorCode::kInternal, std::string("draco: encoding failed: ") + status.error_msg());
+  if (counts) *counts = {encoder.num_encoded_points(), encoder.num_encoded_faces()};
   return std::string(buffer.data(), buffer.size());
 }
 

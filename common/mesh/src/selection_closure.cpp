@@ -1,10 +1,12 @@
-// close_selection (selection.hpp): a selection's triangles plus the cone triangles over its
+// selected_triangles and close_selection (selection.hpp): a selection's triangles alone, and
+// plus the cone triangles over its
 // boundary. Why it works: the fan of S from p is Σ_{t∈S} tet(p, t); the side faces of two
 // tetrahedra over a shared edge cancel, so the fan's boundary surface is S plus (p, b, a) for each
 // boundary edge a→b, a closed chain to which the divergence theorem applies.
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -12,16 +14,13 @@
 
 namespace chihat {
 
-TriangleMesh close_selection(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles, Vec3 apex) {
-  // Directed edges as (min, max) with +1 for min→max and −1 for max→min; sorted, their sums per
-  // undirected edge are the boundary (an edge two selected triangles share sums to 0).
-  struct Edge {
-    std::uint32_t lo, hi;
-    int sign;
-  };
-  std::vector<Edge> edges;
-  edges.reserve(3 * triangles.size());
-  std::vector<std::uint32_t> renumber(mesh.vertices.size(), UINT32_MAX);
+namespace {
+
+// The selected triangles with only the vertices they use, renumbered in order of first use;
+// `renumber` maps the mesh's vertex indices to the result's (UINT32_MAX: unused).
+TriangleMesh compact_selection(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles,
+                               std::vector<std::uint32_t>& renumber) {
+  renumber.assign(mesh.vertices.size(), UINT32_MAX);
   TriangleMesh out;
   out.triangles.reserve(triangles.size());
   const auto vertex = [&](std::uint32_t v) {
@@ -34,6 +33,30 @@ TriangleMesh close_selection(const TriangleMesh& mesh, std::span<const std::uint
   for (const std::uint32_t t : triangles) {
     const Triangle& tri = mesh.triangles[t];
     out.triangles.push_back({vertex(tri[0]), vertex(tri[1]), vertex(tri[2])});
+  }
+  return out;
+}
+
+}  // namespace
+
+TriangleMesh selected_triangles(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles) {
+  std::vector<std::uint32_t> renumber;
+  return compact_selection(mesh, triangles, renumber);
+}
+
+TriangleMesh close_selection(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles, Vec3 apex) {
+  // Directed edges as (min, max) with +1 for min→max and −1 for max→min; sorted, their sums per
+  // undirected edge are the boundary (an edge two selected triangles share sums to 0).
+  struct Edge {
+    std::uint32_t lo, hi;
+    int sign;
+  };
+  std::vector<Edge> edges;
+  edges.reserve(3 * triangles.size());
+  std::vector<std::uint32_t> renumber;
+  TriangleMesh out = compact_selection(mesh, triangles, renumber);
+  for (const std::uint32_t t : triangles) {
+    const Triangle& tri = mesh.triangles[t];
     for (int j = 0; j < 3; ++j) {
       const std::uint32_t a = tri[static_cast<std::size_t>(j)], b = tri[static_cast<std::size_t>((j + 1) % 3)];
       edges.push_back(a < b ? Edge{a, b, 1} : Edge{b, a, -1});

@@ -9,31 +9,14 @@
 
 #include "chihat/mesh/draco_codec.hpp"
 #include "chihat/mesh/mesh_check.hpp"
+#include "chihat/mesh/selection.hpp"
+#include "support/mesh_compare.hpp"
 #include "support/test_support.hpp"
 
 namespace chihat {
 namespace {
 
-using Corner = std::array<double, 3>;
-using Face = std::array<Corner, 3>;
-
-// The mesh's triangles as coordinate triples, each rotated to start at its smallest corner (the
-// orientation is kept), sorted: equal for two meshes with the same oriented triangles whatever
-// the order of vertices and triangles.
-std::vector<Face> canonical_faces(const TriangleMesh& mesh) {
-  std::vector<Face> faces;
-  for (const Triangle& t : mesh.triangles) {
-    Face f;
-    for (int c = 0; c < 3; ++c) {
-      const Vec3& p = mesh.vertices[t[static_cast<std::size_t>(c)]];
-      f[static_cast<std::size_t>(c)] = {p.x, p.y, p.z};
-    }
-    std::rotate(f.begin(), std::min_element(f.begin(), f.end()), f.end());
-    faces.push_back(f);
-  }
-  std::sort(faces.begin(), faces.end());
-  return faces;
-}
+using test::canonical_faces;
 
 std::span<const std::uint8_t> as_bytes(const std::string& s) {
   return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
@@ -51,6 +34,27 @@ TEST(DracoCodec, LosslessKeepsEveryCoordinateAndOrientation) {
     EXPECT_EQ(canonical_faces(*back), canonical_faces(mesh)) << name;
     EXPECT_EQ(signed_volume(*back) > 0, signed_volume(mesh) > 0) << name;
     EXPECT_TRUE(make_solid(*back, name).ok()) << name;
+  }
+}
+
+// An open piece (a selection's triangles): Edgebreaker splits the vertices where the surface is
+// not a disc around them, and the counts encode_draco reports are the decoded mesh's.
+TEST(DracoCodec, CountsAreTheDecodedMeshsForAnOpenPiece) {
+  const TriangleMesh knight = test::reference_mesh("knight-1k.ply");
+  std::vector<std::uint32_t> picked;
+  for (std::uint32_t t = 0; t < knight.triangles.size(); t += 3) picked.push_back(t);  // scattered: many boundaries
+  const TriangleMesh piece = selected_triangles(knight, picked);
+  for (const int bits : {0, 14}) {
+    DracoCounts counts;
+    auto bytes = encode_draco(piece, {.position_bits = bits}, &counts);
+    ASSERT_TRUE(bytes.ok()) << bytes.error().message;
+    auto back = decode_draco(as_bytes(*bytes), "piece");
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(counts.vertices, back->vertices.size()) << bits;
+    EXPECT_EQ(counts.triangles, back->triangles.size()) << bits;
+    EXPECT_EQ(counts.triangles, picked.size()) << bits;
+    EXPECT_GE(counts.vertices, piece.vertices.size()) << bits;
+    if (bits == 0) EXPECT_EQ(canonical_faces(*back), canonical_faces(piece));
   }
 }
 

@@ -15,6 +15,7 @@
 #include "chihat/exact/exact_transform.hpp"
 #include "chihat/mesh/mesh_check.hpp"
 #include "chihat/exact/model_frame.hpp"
+#include "support/mesh_compare.hpp"
 #include "support/test_support.hpp"
 
 namespace chihat {
@@ -359,6 +360,24 @@ TEST(Selection, AllTrianglesEqualTheWholeModel) {
   ASSERT_NE(partial->triangles, nullptr);
   EXPECT_EQ(partial->triangles->size(), knight.triangles.size() - 1);
   EXPECT_EQ(source->content_hash, content_hash(knight));
+}
+
+// The final mesh of a selection: its triangles alone, only the vertices they use, in order.
+TEST(Selection, SelectedTrianglesKeepOnlyTheirVerticesAndOrientation) {
+  const TriangleMesh knight = test::reference_mesh("knight-1k.ply");
+  const std::vector<std::uint32_t> picked = {2, 3, 40, 41, 42, 700};
+  const TriangleMesh part = selected_triangles(knight, picked);
+  ASSERT_EQ(part.triangles.size(), picked.size());
+  EXPECT_EQ(chihat::test::canonical_faces(part), chihat::test::canonical_faces(knight, picked));
+  // The first triangle's corners come first, in its order; every vertex is used.
+  for (std::size_t c = 0; c < 3; ++c) EXPECT_EQ(part.triangles[0][c], c);
+  std::vector<bool> used(part.vertices.size());
+  for (const Triangle& t : part.triangles) {
+    for (const std::uint32_t v : t) used[v] = true;
+  }
+  EXPECT_TRUE(std::all_of(used.begin(), used.end(), [](bool u) { return u; }));
+  EXPECT_LE(part.vertices.size(), 3 * picked.size());
+  EXPECT_TRUE(selected_triangles(knight, {}).triangles.empty());
 }
 
 TEST(SelectionText, ParsesEveryKindAndRejectsGarbage) {

@@ -13,7 +13,12 @@
 // model id, band order (first_band, first_band + 1, ...), band <= the requested last band,
 // count == band_size(band), encoding == the requested one, payload size and values
 // (band_codec.hpp), quantized16 scale header == Band.scale, ModelInfo frame finite with period
-// > 0, max_band <= kMaxSupportedBand, frame bytes <= ClientOptions::max_message_bytes. A
+// > 0, max_band <= kMaxSupportedBand, frame bytes <= ClientOptions::max_message_bytes; a
+// FinalMesh only when asked, once, after the last band and before EndOfStream, with the bands'
+// selection hash and the requested position bits, decoding (decode_draco) within the model's
+// counts (at most its triangles, exactly them for the whole model; vertices at most 3 per
+// triangle) to its stated counts and finite positions, and an EndOfStream without the FinalMesh
+// asked for is a violation too. A
 // violation ends the stream with StreamState::kFailed, FailureKind::kProtocol and a message
 // naming the field ("band 12: count 600, expected 1218"); it never crashes the client.
 //
@@ -34,6 +39,7 @@
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/recon/reconstruct.hpp"
 #include "chihat/base/result.hpp"
+#include "chihat/mesh/mesh.hpp"
 #include "chihat/mesh/selection.hpp"
 #include "chihat/base/vec3.hpp"
 #include "chihat/wire/model_summary.hpp"
@@ -109,6 +115,18 @@ struct StreamRequestOptions {
   Selection selection{};                        // all: the whole model
   std::uint64_t max_bytes_per_second = 0;       // payload bytes; 0: no client limit
   double tolerance = 0;                         // of full-spectrum bands, relative to V/L³; 0: the server's own
+  // The exact geometry after the last band (StreamRequest.final_mesh): nullopt none; 0 lossless
+  // (float64 positions, bit for bit); 1..30 bits per coordinate. See final_mesh().
+  std::optional<int> final_mesh_bits{};
+};
+
+// The final mesh as received (StreamSnapshot::final_mesh); the mesh itself is final_mesh().
+struct FinalMeshInfo {
+  std::size_t triangles = 0;
+  std::size_t vertices = 0;
+  std::uint64_t draco_bytes = 0;
+  int position_bits = 0;          // 0: lossless
+  double decode_seconds = 0;      // decode_draco on the network thread
 };
 
 enum class StreamState : std::uint8_t {
@@ -155,11 +173,12 @@ struct StreamSnapshot {
   double seconds_since_connect = 0;    // since request() began connecting
   std::optional<double> first_band_seconds;  // from request() to the first band
   int reconnects = 0;                  // successful resumes in this request
+  std::optional<FinalMeshInfo> final_mesh;  // once the asked-for final mesh arrived (before kComplete)
 };
 
 // What a Listener is told; the snapshot is already updated when it runs.
 struct ClientEvent {
-  enum class Kind : std::uint8_t { kState, kModelInfo, kBand };
+  enum class Kind : std::uint8_t { kState, kModelInfo, kBand, kFinalMesh };
   Kind kind = Kind::kState;
   std::uint64_t generation = 0;
   int band = -1;           // kBand: the band that completed
@@ -179,7 +198,8 @@ class StreamClient {
   // Ends the current stream, if any (CancelStream on the open connection; its late bands are
   // ignored), and starts a new one on the same connection when it is open, else on a new one.
   // Returns the new generation. kInvalidArgument, without touching the current stream, for a
-  // bad model id, range or selection (validate()); kInvalidArgument after stop(). Does not
+  // bad model id, range, selection (validate()) or final_mesh_bits (outside 0..30);
+  // kInvalidArgument after stop(). Does not
   // block on the network.
   Result<std::uint64_t> request(StreamRequestOptions request);
   // Cancels the current stream (state kCancelled at once; the connection stays open). No-op
@@ -198,6 +218,10 @@ class StreamClient {
   // from the model info; bands below the requested first band are zero-filled). nullopt when
   // band > complete_band or band < 0. O(cumulative_size(band)) copy under the lock.
   std::optional<ModelBands> bands_through(int band) const;
+  // The final mesh of the current generation (the model's triangles, or the selection's; in mesh
+  // units, Draco's vertex and triangle order), once snapshot().final_mesh is set; else null.
+  // Shared, immutable: O(1).
+  std::shared_ptr<const TriangleMesh> final_mesh() const;
 
   const ClientOptions& options() const { return options_; }
 

@@ -26,8 +26,18 @@ struct DracoOptions {
   int speed = 5;          // Draco's encoding/decoding speed 0 (smallest) .. 10 (fastest)
 };
 
+// What an encoding decodes to, as the encoder counted it: Edgebreaker splits a vertex where the
+// surface is not a disc around it (the boundary corners of an open selection, non-manifold
+// points), so the decoded mesh may have more vertices than the input; triangles are all kept.
+struct DracoCounts {
+  std::size_t vertices = 0;
+  std::size_t triangles = 0;
+};
+
 // kInvalidArgument for bits or speed out of range, an empty mesh or indices out of range.
-Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options = {});
+// `counts`, when given, receives the decoded mesh's counts.
+Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options = {},
+                                 DracoCounts* counts = nullptr);
 
 // Decodes bytes that claim to be a Draco mesh; kParse naming `name` for anything else, for
 // counts over `limits` and for indices out of range. The bytes are untrusted.

@@ -108,6 +108,11 @@ Result<bool> validate(const Selection& selection, const SelectionOptions& option
 Result<std::vector<std::uint32_t>> select_triangles(const TriangleMesh& mesh, const Selection& selection,
                                                     const SelectionOptions& options = {});
 
+// The selected triangles (indices assumed valid: select_triangles' output) alone, with only the
+// vertices they use (renumbered in order of first use; triangles in the given order, orientation
+// kept): a selection's own surface, e.g. the final mesh of a selection's stream. O(V + S).
+TriangleMesh selected_triangles(const TriangleMesh& mesh, std::span<const std::uint32_t> triangles);
+
 // The selected triangles (indices assumed valid: select_triangles' output) closed into a surface
 // without boundary: each boundary edge a→b of the selection (net count of its directed edges,
 // so shared edges cancel) gets a cone triangle (apex, b, a), |net| times. The result holds only the

@@ -4,6 +4,7 @@
 
 #include "chihat/wire/band.hpp"
 #include "chihat/wire/codes.hpp"
+#include "chihat/wire/final_mesh.hpp"
 #include "chihat/wire/model_id.hpp"
 #include "chihat/wire/model_info.hpp"
 #include "chihat/wire/model_summary.hpp"
