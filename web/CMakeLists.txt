@@ -17,6 +17,12 @@ set(sources index.html style.css app.js lod_worker.js recon.js fft.js bands.js c
 set(pairs
   "vendor/three.module.js=${CHIHAT_WEB_MODULES}/three/build/three.module.min.js"
   "vendor/addons/controls/OrbitControls.js=${CHIHAT_WEB_MODULES}/three/examples/jsm/controls/OrbitControls.js"
+  # The final mesh's decoder (app.js, final=1): three.js's DRACOLoader and the WebAssembly
+  # Draco decoder it loads into its worker (draco_decoder.js: the fallback without WebAssembly).
+  "vendor/addons/loaders/DRACOLoader.js=${CHIHAT_WEB_MODULES}/three/examples/jsm/loaders/DRACOLoader.js"
+  "vendor/draco/draco_wasm_wrapper.js=${CHIHAT_WEB_MODULES}/three/examples/jsm/libs/draco/draco_wasm_wrapper.js"
+  "vendor/draco/draco_decoder.wasm=${CHIHAT_WEB_MODULES}/three/examples/jsm/libs/draco/draco_decoder.wasm"
+  "vendor/draco/draco_decoder.js=${CHIHAT_WEB_MODULES}/three/examples/jsm/libs/draco/draco_decoder.js"
   "vendor/protobuf.min.js=${CHIHAT_WEB_MODULES}/protobufjs/dist/protobuf.min.js"
   "chihat.proto=${PROJECT_SOURCE_DIR}/proto/chihat/v1/chihat.proto")
 foreach(s ${sources})

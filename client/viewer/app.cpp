@@ -83,9 +83,30 @@ void App::update_lod() {
     if (follow_) slider_band_ = std::max(available, 0);
     worker_->want(follow_ ? -1 : slider_band_);
   }
+  // The final mesh, once it arrived, is the last level while the view follows the stream (or the
+  // screenshot asked for it): the exact triangles instead of the last band's isosurface.
+  if (network_) {
+    auto [generation, mesh] = network_->final_mesh();
+    if (mesh && generation == source_->generation() && (!final_lod_ || final_lod_->generation != generation)) {
+      auto lod = std::make_shared<LodMesh>(make_lod_mesh(*mesh, origin_));
+      lod->generation = generation;
+      lod->band = source_->figures().last_band;
+      lod->exact = true;
+      final_lod_ = std::move(lod);
+    }
+  }
+  const bool final_due = final_lod_ && final_lod_->generation == source_->generation() &&
+                         (opt_.screenshot.empty() ? show_final_ && follow_ : opt_.at_final);
+  if (final_due) {
+    if (shown_ != final_lod_) {
+      lod_gpu_->upload(*final_lod_);
+      shown_ = final_lod_;
+    }
+    return;
+  }
   std::shared_ptr<const LodMesh> next = worker_->latest();
   if (!opt_.screenshot.empty() && next) slider_band_ = next->band;
-  if (next && next != shown_ && next->generation == source_->generation()) {
+  if (next && (next != shown_ || (shown_ && shown_->exact)) && next->generation == source_->generation()) {
     lod_gpu_->upload(*next);
     shown_ = next;
   }
@@ -156,6 +177,7 @@ void App::draw_scene(int width, int height, float aspect) {
 int App::screenshot_step() {
   const StreamFigures f = source_->figures();
   const int want = opt_.at_band >= 0 ? opt_.at_band : f.last_band;
+  if (opt_.at_final && !network_) return fail("--at-band final needs a stream from chihat-server", kExitUsage);
   if (f.last_band >= 0 && want > f.last_band) {
     return fail("--at-band " + std::to_string(want) + " is beyond the last band requested (" +
                     std::to_string(f.last_band) + ")",
@@ -169,7 +191,7 @@ int App::screenshot_step() {
   // With a view-dependent mode the first stream (whole model, requested before the camera was
   // known) does not count: only the one requested for the view.
   const bool view_ready = mode_ == ViewMode::kWhole || (view_generation_ != 0 && shown_ && shown_->generation == view_generation_);
-  if (!shown_ || shown_->band != want || !camera_framed_ || !view_ready) {
+  if (!shown_ || shown_->band != want || shown_->exact != opt_.at_final || !camera_framed_ || !view_ready) {
     if (std::chrono::duration<double>(Clock::now() - start_).count() > opt_.timeout) {
       return fail("timed out after " + std::to_string(opt_.timeout) + " s waiting for band " + std::to_string(want) +
                       " (" + f.status + ", bands 0.." + std::to_string(source_->contiguous_band()) + " held)",
@@ -199,6 +221,11 @@ int App::screenshot_step() {
   if (network_) {
     const std::string hash = network_->snapshot().selection_hash;
     if (!hash.empty()) selection = ", selection " + hash;
+  }
+  if (shown_->exact) {
+    std::printf("wrote %s: final mesh after band %d, %zu triangles (exact)%s\n", opt_.screenshot.c_str(), shown_->band,
+                shown_->triangles(), selection.c_str());
+    return 0;
   }
   std::printf("wrote %s: band %d, %zu triangles, %zu coefficients, reconstruction %.3f s%s\n", opt_.screenshot.c_str(),
               shown_->band, shown_->triangles(), shown_->coefficients, shown_->seconds, selection.c_str());

@@ -46,6 +46,11 @@ struct Options {
   std::string window = "lanczos";
   std::string screenshot;
   int at_band = -1;
+  bool at_final = false;   // --at-band final: the screenshot shows the final mesh
+  // The stream asks for the exact mesh after its last band (StreamRequest.final_mesh) and shows
+  // it as the last level: on unless --no-final-mesh.
+  bool final_mesh = true;
+  int final_mesh_bits = 0;  // 0: lossless
   std::string size = "960x720";
   double timeout = 60;
   bool panel = false;
@@ -113,6 +118,7 @@ class App {
   std::unique_ptr<Renderer> renderer_;
   std::unique_ptr<GpuMesh> lod_gpu_, original_gpu_;
   std::shared_ptr<const LodMesh> shown_;
+  std::shared_ptr<const LodMesh> final_lod_;  // the current generation's final mesh, once received
   OrbitCamera camera_;
   bool camera_framed_ = false;
   double last_x_ = 0, last_y_ = 0;
@@ -121,6 +127,7 @@ class App {
   bool follow_ = true;
   int slider_band_ = 0;
   bool flat_ = false;
+  bool show_final_ = true;  // the final mesh replaces the last level while following the stream
   bool show_original_ = false;
   bool original_wire_ = true;
   float colour_[3] = {0.80f, 0.62f, 0.42f};

@@ -49,7 +49,10 @@ void App::draw_panel() {
     if (s.model) ImGui::Text("model           %llu triangles", static_cast<unsigned long long>(s.model->triangles));
   }
   ImGui::Separator();
-  if (shown_) {
+  if (shown_ && shown_->exact) {
+    ImGui::Text("level           final mesh (exact, after band %d)", shown_->band);
+    ImGui::Text("triangles       %zu", shown_->triangles());
+  } else if (shown_) {
     ImGui::Text("level           band %d, %zu coefficients", shown_->band, shown_->coefficients);
     ImGui::Text("triangles       %zu (isosurface %zu)", shown_->triangles(), shown_->isosurface_triangles);
     ImGui::Text("reconstruction  %.3f s (grid %d^3)", shown_->seconds, shown_->grid);
@@ -64,6 +67,13 @@ void App::draw_panel() {
   }
   ImGui::Separator();
   ImGui::Checkbox("flat shading", &flat_);
+  if (network_ && network_->base_request().final_mesh_bits) {
+    ImGui::Checkbox("final mesh as the last level", &show_final_);
+    if (const auto& fm = network_->snapshot().final_mesh) {
+      ImGui::SameLine();
+      ImGui::TextDisabled("%zu triangles, %s", fm->triangles, human_bytes(fm->draco_bytes).c_str());
+    }
+  }
   ImGui::ColorEdit3("colour", colour_, ImGuiColorEditFlags_NoInputs);
   if (original_gpu_) {
     ImGui::Checkbox("original mesh overlay", &show_original_);

@@ -74,6 +74,7 @@ int App::open_source() {
     ro.model_id = opt_.model;
     ro.bands = range ? *range : client::BandRange{0, 24};
     ro.encoding = *encoding;
+    if (opt_.final_mesh) ro.final_mesh_bits = opt_.final_mesh_bits;
     network_ = std::make_unique<NetworkSource>(co, ro);
     if (mode_ == ViewMode::kWhole) {
       Result<std::uint64_t> g = network_->request(std::move(*selection));

@@ -99,6 +99,7 @@ struct LodMesh {
   double seconds = 0;            // reconstruction wall time (field + isosurface), seconds
   int grid = 0;                  // samples per axis
   std::size_t isosurface_triangles = 0;  // before simplification
+  bool exact = false;            // the stream's final mesh (the model's own triangles), not a level
 };
 
 // Positions relative to `origin` and smooth normals of any triangle mesh (also the original

@@ -4,6 +4,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include <exception>
+#include <string>
 #include <utility>
 
 #include "app.hpp"
@@ -29,7 +31,12 @@ int main(int argc, char** argv) {
   app.add_flag("--overlay", o.overlay, "start with the original mesh overlay shown");
   app.add_option("--window", o.window, "reconstruction window: lanczos (default), gaussian, none");
   app.add_option("--screenshot", o.screenshot, "render offscreen, write this PNG and exit");
-  app.add_option("--at-band", o.at_band, "screenshot at this band (default: the last band requested)");
+  std::string at_band;
+  app.add_option("--at-band", at_band, "screenshot at this band, or 'final': the final mesh (default: the last band requested)");
+  app.add_flag("!--no-final-mesh", o.final_mesh,
+               "do not ask for the exact mesh after the last band (default: asked for and shown as the last level)");
+  app.add_option("--final-mesh-bits", o.final_mesh_bits, "position bits of the final mesh: 0 lossless (default), 1..30")
+      ->check(CLI::Range(0, 30));
   app.add_option("--size", o.size, "window / screenshot size WxH (default 960x720)");
   app.add_option("--timeout", o.timeout, "screenshot: give up after S seconds (default 60)");
   app.add_flag("--panel", o.panel, "screenshot: draw the panel too");
@@ -44,6 +51,20 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  }
+  if (at_band == "final") {
+    o.at_final = true;
+    if (!o.final_mesh) return chihat::viewer::fail("--at-band final needs the final mesh (not --no-final-mesh)", 2);
+  } else if (!at_band.empty()) {
+    std::size_t used = 0;
+    try {
+      o.at_band = std::stoi(at_band, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != at_band.size() || o.at_band < 0) {
+      return chihat::viewer::fail("--at-band: '" + at_band + "' is neither a band (0, 1, ...) nor 'final'", 2);
+    }
   }
   if (!(o.timeout > 0) || o.timeout > 86400) return chihat::viewer::fail("--timeout must be in (0, 86400] s", 2);
   return chihat::viewer::App(std::move(o)).run();

@@ -102,6 +102,14 @@ std::optional<ModelBands> NetworkSource::prefix(int b, std::uint64_t* generation
   return bands;
 }
 
+// As prefix: the generation read on both sides of the copy keeps a newer request's mesh out.
+std::pair<std::uint64_t, std::shared_ptr<const TriangleMesh>> NetworkSource::final_mesh() const {
+  const std::uint64_t before = client_.snapshot().generation;
+  std::shared_ptr<const TriangleMesh> mesh = client_.final_mesh();
+  if (!mesh || client_.snapshot().generation != before) return {0, nullptr};
+  return {before, std::move(mesh)};
+}
+
 std::uint64_t NetworkSource::version() const { return client_.snapshot().version; }
 
 void NetworkSource::wait_for_change(std::uint64_t seen_version, std::chrono::milliseconds timeout) const {

@@ -13,6 +13,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "chihat/client/stream_client.hpp"
 #include "chihat/mesh/mesh.hpp"
@@ -61,6 +62,8 @@ class NetworkSource final : public BandSource {
   client::StreamSnapshot snapshot() const { return client_.snapshot(); }
   const client::StreamRequestOptions& base_request() const { return base_; }
   void stop() { client_.stop(); }
+  // The final mesh of the current stream with its generation, once received; else {0, null}.
+  std::pair<std::uint64_t, std::shared_ptr<const TriangleMesh>> final_mesh() const;
 
   std::uint64_t generation() const override;
   StreamFigures figures() const override;

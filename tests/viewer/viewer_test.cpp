@@ -187,6 +187,34 @@ TEST(ViewerScreenshot, StreamedLevelsAreDrawnAndChangeAsBandsArrive) {
   EXPECT_EQ(files, 2u);
 }
 
+// The final mesh (asked for by default) arrives after the last band and is shown as the last
+// level: `--at-band final` waits for it and draws the model's own 5856 triangles, which differ
+// from the last band's isosurface.
+TEST(ViewerScreenshot, FinalMeshIsShownAsTheLastLevel) {
+  ServerProcess server;
+  ASSERT_GT(server.port(), 0) << "chihat-server did not print its port";
+  TempDir out;
+  const fs::path band = out.path() / "band4.png", exact = out.path() / "final.png";
+  for (const auto& [png, at] : {std::pair{band, "4"}, std::pair{exact, "final"}}) {
+    const ProcessResult r = run_process(under_xvfb({server.url(), "spot-6k", "--bands", "0:4", "--screenshot",
+                                                    png.string(), "--at-band", at, "--size", "320x240",
+                                                    "--timeout", "30"}),
+                                        60s);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    if (png == exact) {
+      EXPECT_NE(r.output.find("final mesh after band 4, 5856 triangles (exact)"), std::string::npos) << r.output;
+    }
+  }
+  const std::optional<Image> a = load_png(band), b = load_png(exact);
+  ASSERT_TRUE(a && b);
+  EXPECT_GT(foreground_share(*b), 0.05);
+  EXPECT_GT(difference_share(*a, *b), 0.01) << "band 4 is a blob; the final mesh is the cow";
+  const ProcessResult no_final = run_process(under_xvfb({server.url(), "spot-6k", "--no-final-mesh", "--screenshot",
+                                                         exact.string(), "--at-band", "final"}),
+                                             30s);
+  EXPECT_EQ(no_final.exit_code, 2) << no_final.output;
+}
+
 // The view-dependent mode: the stream is re-requested with the frustum of the (zoomed-in) view
 // or a box, the server answers with a selection, and the level differs from the whole model's.
 TEST(ViewerScreenshot, ViewDependentStreamsCarryASelection) {

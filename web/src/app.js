@@ -6,10 +6,15 @@
 //                   the view has been still for SETTLE_SECONDS (as client/viewer/app.cpp)
 //   cam=ex,ey,ez,tx,ty,tz   camera eye and target, model-frame coordinates relative to its centre
 //   enc=float64|float32|quantized16
-// window.chihatViewer.status() -> {model, band, complete, triangles, error} for tests and scripts.
+//   final=1         ask for the exact mesh after the last band (StreamRequest.final_mesh, Draco,
+//                   decoded by three.js's DRACOLoader) and show it as the last level until the band
+//                   slider moves; finalbits=N quantizes its positions to N bits (default 0: lossless)
+// window.chihatViewer.status() -> {model, band, complete, triangles, error, final} for tests and
+// scripts (final: the final mesh is the level shown; triangles are then its own).
 
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 
 const SETTLE_SECONDS = 0.6;
 const DEFAULT_BAND = 12;
@@ -36,7 +41,12 @@ const state = {
   requests: [],       // every StreamRequest sent, as plain objects
   selection: null,    // the selection of this generation (null: whole model)
   racing: new Set(),  // streams sent a cancel or an update, which may cross their end
+  finalMesh: null,    // {bits} when the URL asks for the final mesh, else null
+  finalReceived: null, // the generation's final mesh: {band, triangles, vertices, bytes, decodeSeconds}
+  finalShown: false,
 };
+let finalGeometry = null;  // the generation's final mesh, decoded (THREE.BufferGeometry)
+let dracoLoader = null;
 
 function showError(message) {
   state.error = message;
@@ -145,6 +155,10 @@ function startGeneration() {
   state.firstLevelSeconds = null;
   state.requestedLast = -1;
   state.requestedAt = performance.now();
+  state.finalReceived = null;
+  state.finalShown = false;
+  finalGeometry?.dispose();
+  finalGeometry = null;
   state.selection = mode === 'frustum' ? frustumSelection() : null;
   requestedPose = currentPose();
   const m = state.model;
@@ -162,6 +176,11 @@ function requestBands(first, last) {
     encoding: state.encoding,
   };
   if (state.selection) request.selection = state.selection;
+  // Once per generation: a continuation stream after the mesh arrived does not ask again.
+  if (state.finalMesh && !state.finalReceived) {
+    request.finalMesh = true;
+    request.finalMeshPositionBits = state.finalMesh.bits;
+  }
   state.requests.push(JSON.parse(JSON.stringify(request)));
   send({ streamRequest: request });
   state.streamOpen = true;
@@ -171,6 +190,12 @@ function requestBands(first, last) {
 // The band slider: more bands are asked for from the open stream or a continuation stream.
 function setTarget(band) {
   state.target = band;
+  if (state.finalShown && band !== state.finalReceived.band) {
+    state.finalShown = false;  // the slider's level again, once the worker has it
+  } else if (!state.finalShown && state.finalReceived && band === state.finalReceived.band) {
+    state.finalShown = true;
+    showFinal();
+  }
   document.getElementById('band-value').textContent = String(band);
   worker.postMessage({ type: 'want', band });
   if (band > state.requestedLast) {
@@ -210,6 +235,8 @@ function onServerMessage(data) {
     const payload = band.payload.slice().buffer;  // its own buffer, transferred to the worker
     worker.postMessage({ type: 'band', generation: state.generation, band: band.band, encoding: band.encoding,
                          count: band.count, payload }, [payload]);
+  } else if (message.kind === 'finalMesh') {
+    if (message.finalMesh.streamId === state.streamId) onFinalMesh(message.finalMesh, state.generation);
   } else if (message.kind === 'endOfStream') {
     if (message.endOfStream.streamId === state.streamId) {
       state.streamOpen = false;
@@ -234,6 +261,56 @@ function onServerMessage(data) {
   updatePanel();
 }
 
+// Shows `geometry` (the level's, or the final mesh's, which is kept and not disposed here).
+function showGeometry(geometry) {
+  if (mesh) {
+    if (mesh.geometry !== finalGeometry) mesh.geometry.dispose();
+    mesh.geometry = geometry;
+  } else {
+    mesh = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: 0xd8b47a, roughness: 0.55, metalness: 0.05 }));
+    scene.add(mesh);
+  }
+}
+
+// The final mesh (Draco): decoded by three.js's DRACOLoader (its WebAssembly decoder in a worker
+// of its own), moved to the model-frame coordinates the levels use, shown as the last level.
+function onFinalMesh(final, generation) {
+  const started = performance.now();
+  const band = state.requestedLast;
+  const bytes = final.draco.slice().buffer;
+  dracoLoader.parse(bytes, (geometry) => {
+    if (generation !== state.generation) { geometry.dispose(); return; }
+    const triangles = geometry.index ? geometry.index.count / 3 : geometry.attributes.position.count / 3;
+    const count = (v) => (typeof v === 'number' ? v : Number(String(v)));  // uint64: a number, or a Long
+    if (triangles !== count(final.triangleCount) || geometry.attributes.position.count !== count(final.vertexCount)) {
+      geometry.dispose();
+      showError(`protocol error: the final mesh decodes to ${triangles} triangles and ${geometry.attributes.position.count} ` +
+                `vertices, the message says ${final.triangleCount} and ${final.vertexCount}`);
+      return;
+    }
+    const c = state.model.frame_centre;
+    geometry.translate(-c[0], -c[1], -c[2]);
+    geometry.computeVertexNormals();
+    geometry.computeBoundingSphere();
+    finalGeometry = geometry;
+    state.finalReceived = { band, triangles, vertices: geometry.attributes.position.count, bytes: final.draco.length,
+                            decodeSeconds: (performance.now() - started) / 1000 };
+    state.finalShown = state.target === band;
+    if (state.finalShown) showFinal();
+    updatePanel();
+  }, (e) => showError(`the final mesh does not decode: ${e?.message ?? e}`));
+}
+
+function showFinal() {
+  showGeometry(finalGeometry);
+  const f = state.finalReceived;
+  state.triangles = f.triangles;
+  document.getElementById('level').textContent =
+    `final mesh (exact${state.finalMesh.bits ? `, ${state.finalMesh.bits}-bit positions` : ''}): ` +
+    `${f.triangles.toLocaleString('en')} triangles\n${(f.bytes / 1024).toFixed(1)} KiB Draco, decoded in ` +
+    `${(f.decodeSeconds * 1000).toFixed(0)} ms`;
+}
+
 function onLevel(level) {
   if (level.generation !== state.generation) return;
   const geometry = new THREE.BufferGeometry();
@@ -241,19 +318,18 @@ function onLevel(level) {
   geometry.setAttribute('normal', new THREE.BufferAttribute(level.normals, 3));
   geometry.setIndex(new THREE.BufferAttribute(level.indices, 1));
   geometry.computeBoundingSphere();
-  if (mesh) {
-    mesh.geometry.dispose();
-    mesh.geometry = geometry;
-  } else {
-    mesh = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: 0xd8b47a, roughness: 0.55, metalness: 0.05 }));
-    scene.add(mesh);
-  }
   state.shownBand = level.band;
-  state.triangles = level.triangles;
-  if (state.firstLevelSeconds === null) state.firstLevelSeconds = (performance.now() - state.requestedAt) / 1000;
   state.levels.push({ band: level.band, grid: level.grid, triangles: level.triangles, seconds: level.seconds,
                       totalSeconds: level.totalSeconds, generation: level.generation,
                       sinceRequestSeconds: (performance.now() - state.requestedAt) / 1000 });
+  if (state.finalShown) {  // a level finished after the final mesh arrived: the mesh stays
+    geometry.dispose();
+    updatePanel();
+    return;
+  }
+  showGeometry(geometry);
+  state.triangles = level.triangles;
+  if (state.firstLevelSeconds === null) state.firstLevelSeconds = (performance.now() - state.requestedAt) / 1000;
   const s = level.seconds;
   document.getElementById('level').textContent =
     `level: band ${level.band}, grid ${level.grid}³, ${level.triangles.toLocaleString('en')} triangles\n` +
@@ -275,6 +351,7 @@ function updateUrl() {
   const q = new URLSearchParams(location.search);
   q.set('band', String(state.target));
   if (mode === 'frustum') q.set('mode', 'frustum'); else q.delete('mode');
+  if (state.finalMesh) q.set('final', '1'); else q.delete('final');
   if (camera) {
     urlPose = currentPose();
     q.set('cam', urlPose.map((v) => v.toPrecision(5)).join(','));
@@ -363,6 +440,13 @@ async function showViewer(id) {
   const q = new URLSearchParams(location.search);
   mode = q.get('mode') === 'frustum' ? 'frustum' : 'whole';
   state.encoding = ENCODINGS[q.get('enc')] ?? 0;
+  if (q.get('final') === '1') {
+    const bits = Number.parseInt(q.get('finalbits') ?? '0', 10);
+    state.finalMesh = { bits: Number.isInteger(bits) && bits >= 0 && bits <= 30 ? bits : 0 };
+    dracoLoader = new DRACOLoader();
+    dracoLoader.setDecoderPath('/web/vendor/draco/');
+    dracoLoader.setDecoderConfig({ type: 'wasm' });
+  }
   try {
     state.model = await fetchJson(`/v1/models/${encodeURIComponent(id)}`);
   } catch (e) {
@@ -439,7 +523,10 @@ window.chihatViewer = {
     complete: state.model !== null && state.shownBand === state.target && contiguousReceived() >= state.target,
     triangles: state.triangles,
     error: state.error,
+    final: state.finalShown,
   }),
+  // The final mesh received in this generation (null before): {band, triangles, vertices, bytes, decodeSeconds}.
+  finalMesh: () => state.finalReceived,
   // For tests and figures: what was asked of the server and how long the levels took.
   requests: () => state.requests,
   levels: () => state.levels,

@@ -151,6 +151,39 @@ test('levels of detail: band 4, then 10, drawn and different', async () => {
   await page.close();
 });
 
+test('final=1: the exact mesh arrives after the last band (Draco, three.js DRACOLoader) and is shown', async () => {
+  const wasm = await fetch(`${base}/web/vendor/draco/draco_decoder.wasm`);
+  assert.equal(wasm.status, 200);
+  assert.equal(wasm.headers.get('content-type'), 'application/wasm');
+  const page = await newPage();
+  await page.goto(`${base}/view/spot-6k?band=6&final=1`);
+  await page.waitForFunction(() => { const s = window.chihatViewer?.status(); return s && (s.error || s.final); },
+                             null, { timeout: 60000, polling: 100 });
+  const s = await status(page);
+  assert.equal(s.error, '');
+  assert.equal(s.final, true);
+  assert.equal(s.triangles, 5856, 'the model\'s own triangles');
+  const final = await page.evaluate(() => window.chihatViewer.finalMesh());
+  assert.equal(final.band, 6);
+  assert.equal(final.triangles, 5856);
+  assert.ok(final.bytes > 1000, JSON.stringify(final));
+  figures.finalMesh = final;
+  const requests = await page.evaluate(() => window.chihatViewer.requests());
+  assert.equal(requests[0].finalMesh, true);
+  const coverage = await page.evaluate(() => window.chihatViewer.coverage());
+  assert.ok(coverage > 0.03, `the final mesh covers ${coverage} of the canvas`);
+  // The slider brings the levels back; the last band shows the final mesh again.
+  await page.evaluate(() => window.chihatViewer.setBand(4));
+  const s4 = await waitForBand(page, 4);
+  assert.equal(s4.final, false);
+  assert.notEqual(s4.triangles, 5856);
+  await page.evaluate(() => window.chihatViewer.setBand(6));
+  assert.equal((await status(page)).final, true);
+  assert.match(page.url(), /final=1/);
+  assert.deepEqual(page.problems, []);
+  await page.close();
+});
+
 test('raising the band while the stream is open extends it (UpdateStreamRange)', async () => {
   // 16 KiB/s per stream: bands 0..12 of spot-6k (36 KB of float32) take about 2 s, time enough
   // to raise the band before the stream ends, on a loaded machine too.
