@@ -54,7 +54,9 @@ TEST(DracoCodec, CountsAreTheDecodedMeshsForAnOpenPiece) {
     EXPECT_EQ(counts.triangles, back->triangles.size()) << bits;
     EXPECT_EQ(counts.triangles, picked.size()) << bits;
     EXPECT_GE(counts.vertices, piece.vertices.size()) << bits;
-    if (bits == 0) EXPECT_EQ(canonical_faces(*back), canonical_faces(piece));
+    if (bits == 0) {
+      EXPECT_EQ(canonical_faces(*back), canonical_faces(piece));
+    }
   }
 }
 
@@ -66,7 +68,9 @@ TEST(DracoCodec, QuantizedPositionsStayWithinTheirBound) {
   for (const int bits : {8, 11, 14}) {
     auto bytes = encode_draco(mesh, {.position_bits = bits});
     ASSERT_TRUE(bytes.ok()) << bytes.error().message;
-    if (previous > 0) EXPECT_GT(bytes->size(), previous) << bits << " bits";  // more bits, more bytes
+    if (previous > 0) {
+      EXPECT_GT(bytes->size(), previous) << bits << " bits";  // more bits, more bytes
+    }
     previous = bytes->size();
     auto back = decode_draco(as_bytes(*bytes), "knight");
     ASSERT_TRUE(back.ok()) << back.error().message;
