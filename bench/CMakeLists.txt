@@ -19,6 +19,8 @@ chihat_bench_program(exact_bench SOURCES exact_bench.cpp LINK chihat::common)
 chihat_bench_program(band_bytes SOURCES band_bytes.cpp LINK chihat::common)
 chihat_bench_program(cache_bench SOURCES cache_bench.cpp LINK chihat::common chihat::test_support)
 chihat_bench_program(recon_bench SOURCES recon_bench.cpp LINK chihat::common)
+# The final mesh's Draco bytes and encode/decode times against binary PLY (docs/server.md).
+chihat_bench_program(final_mesh_bench SOURCES final_mesh_bench.cpp LINK chihat::common)
 
 # The figures of docs/reconstruction.md (docs/make_figures.sh); PNG through stb_image_write, as
 # the viewer writes its screenshots.

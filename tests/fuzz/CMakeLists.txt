@@ -25,6 +25,8 @@ chihat_fuzz_target(fuzz_http fuzz_http.cpp chihat::server_core nlohmann_json::nl
 chihat_fuzz_target(fuzz_band_decode fuzz_band_decode.cpp chihat::server_core)
 chihat_fuzz_target(fuzz_server_message fuzz_server_message.cpp chihat::server_core)
 chihat_fuzz_target(fuzz_catalog_record fuzz_catalog_record.cpp chihat::server_core)
+chihat_fuzz_target(fuzz_draco fuzz_draco.cpp chihat::server_core)
+target_include_directories(fuzz_draco PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 
 add_executable(chihat_fuzz_seeds make_seeds.cpp)
 target_link_libraries(chihat_fuzz_seeds PRIVATE chihat::server_core chihat::warnings)

@@ -8,7 +8,8 @@
 // Properties, on every action: a Send is a ServerMessage with its kind set; after a Drop or the
 // transport's loss only CancelTimer follows, after a Close only that and a Drop (a stalled write);
 // the protocol's queued bytes are what was sent and not written; bands of a stream id leave in
-// increasing order and decode to their count; an EndOfStream counts the bands its stream sent; a
+// increasing order and decode to their count; a FinalMesh comes once, after its stream's bands
+// and before its end, and decodes to its counts; an EndOfStream counts the bands its stream sent; a
 // stream holds at most one job or timer at a time; the stream slots are all released when the
 // protocol goes; a band the store lane's pass sends is byte for byte the computation's. And, for
 // each StreamRequest frame, a selection that validates prints a canonical text that parses back
@@ -187,6 +188,7 @@ class Harness {
       case v1::ServerMessage::kBand: {
         const v1::Band& band = message.band();
         auto& sent = bands_[band.stream_id()];
+        fuzz::require(!sent.final_mesh, "a Band after its stream's FinalMesh");
         fuzz::require(!sent.last || band.band() > *sent.last, "bands of a stream out of order");
         sent.last = band.band();
         ++sent.count;
@@ -209,6 +211,16 @@ class Harness {
         break;
       case v1::ServerMessage::kModelInfo:
         break;
+      case v1::ServerMessage::kFinalMesh: {
+        // After the stream's bands, once, decoding to its stated counts.
+        const v1::FinalMesh& final = message.final_mesh();
+        auto& sent = bands_[final.stream_id()];
+        fuzz::require(sent.last.has_value() && !sent.final_mesh, "a FinalMesh before any band or twice");
+        sent.final_mesh = true;
+        auto mesh = wire::final_mesh_from_proto(final, static_cast<int>(final.position_bits()), MeshLimits{});
+        fuzz::require(mesh.ok(), "a FinalMesh that does not decode: " + (mesh ? "" : mesh.error().message));
+        break;
+      }
       case v1::ServerMessage::KIND_NOT_SET:
         fuzz::broken("a ServerMessage without a kind");
     }
@@ -224,6 +236,7 @@ class Harness {
   struct StreamBands {
     std::optional<std::uint32_t> last;
     std::uint32_t count = 0;
+    bool final_mesh = false;
   };
 
   Service& service_;

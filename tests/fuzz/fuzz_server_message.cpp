@@ -1,7 +1,8 @@
 // libFuzzer harness for what a client does with one binary frame from a server (client/ has no
 // decoder yet): parse a ServerMessage; for a Band, map the encoding, check count against the
 // band's size and decode the payload (band_codec.hpp), checking Band.scale against the
-// quantized16 header as proto/README.md asks; for a ModelInfo, read the frame and limits.
+// quantized16 header as proto/README.md asks; for a ModelInfo, read the frame and limits; for a
+// FinalMesh, decode it under small limits (wire::final_mesh_from_proto).
 // Properties: a Band that decodes holds band_size(band) finite values, and a ModelInfo's
 // numbers are used only after the same finiteness checks a client must make.
 #include <cmath>
@@ -13,6 +14,7 @@
 #include "chihat/bands/bands.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "chihat/wire/codes.hpp"
+#include "chihat/wire/final_mesh.hpp"
 #include "fuzz_support.hpp"
 
 using namespace chihat;
@@ -54,6 +56,22 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       const double period = info.frame_period();
       if (std::isfinite(period) && period > 0) {
         (void)band_size(static_cast<int>(std::min<std::uint32_t>(info.max_band(), kMaxSupportedBand)));
+      }
+      break;
+    }
+    case v1::ServerMessage::kFinalMesh: {
+      // As StreamClient checks it: counts bounded first (a small model's), then the decoded mesh.
+      MeshLimits limits;
+      limits.max_triangles = 4096;
+      limits.max_vertices = 3 * 4096;
+      limits.max_file_bytes = 1 << 20;
+      auto mesh = wire::final_mesh_from_proto(message.final_mesh(), static_cast<int>(message.final_mesh().position_bits()),
+                                              limits);
+      if (mesh) {
+        fuzz::require(mesh->triangles.size() == message.final_mesh().triangle_count(), "final mesh miscounted");
+        for (const Triangle& t : mesh->triangles) {
+          for (const std::uint32_t v : t) fuzz::require(v < mesh->vertices.size(), "final mesh index out of range");
+        }
       }
       break;
     }

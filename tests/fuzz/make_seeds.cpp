@@ -3,7 +3,8 @@
 // tests/data/bad, and from valid messages made by the library and the server core: every mesh
 // in each format variant the readers accept (OBJ, OFF, PLY ascii / binary LE double and float /
 // binary BE, STL ascii / binary), ClientMessages of every kind and selection, Bands of every
-// encoding computed by the Service, and HTTP requests for every endpoint. Regenerated on every
+// encoding computed by the Service, the meshes Draco-encoded (lossless and 14 bits), and HTTP
+// requests for every endpoint. Regenerated on every
 // scripts/fuzz run; only the output of the fuzzers' own discoveries accumulates beside it.
 #include <algorithm>
 #include <cstdint>
@@ -17,6 +18,7 @@
 #include <vector>
 
 #include "chihat/bands/band_codec.hpp"
+#include "chihat/mesh/draco_codec.hpp"
 #include "chihat/mesh/mesh_io.hpp"
 #include "chihat/v1/chihat.pb.h"
 #include "chihat/wire/wire.hpp"
@@ -133,6 +135,11 @@ void mesh_seeds() {
     put("fuzz_mesh_ply_binary", stem + "-le-double.ply", *encode_mesh(*mesh, MeshFormat::kPly));
     put("fuzz_mesh_ply_binary", stem + "-le-float.ply", *encode_mesh(*mesh, MeshFormat::kPly, true));
     put("fuzz_mesh_ply_binary", stem + "-be-float.ply", ply_big_endian(*mesh));
+    for (const int bits : {0, 14}) {
+      auto draco = encode_draco(*mesh, {.position_bits = bits});
+      fuzz::require(draco.ok(), "seed encode_draco");
+      put("fuzz_draco", stem + "-" + std::to_string(bits) + "bits.drc", *draco);
+    }
     put("fuzz_mesh_stl_ascii", stem + ".stl", stl_ascii(*mesh));
     put("fuzz_mesh_stl_binary", stem + ".stl", stl_binary(*mesh));
     auto frame = ModelFrame::around(bounding_box(*mesh));
@@ -203,6 +210,11 @@ void message_seeds() {
     f->set_near_plane(0.1);
     f->set_far_plane(10);
     f->set_front_facing_only(true);
+    client.push_back(m);
+  }
+  for (const int bits : {0, 14}) {
+    auto m = test::stream_request(10 + static_cast<std::uint32_t>(bits), "tet", 0, 2, v1::ENCODING_FLOAT32);
+    wire::set_final_mesh_request(bits, *m.mutable_stream_request());
     client.push_back(m);
   }
   {
