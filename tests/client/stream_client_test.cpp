@@ -9,13 +9,16 @@
 #include <cstring>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <cmath>
 #include <functional>
 #include <thread>
 
 #include "chihat/client/stream_client.hpp"
 #include "chihat/bands/band_codec.hpp"
+#include "chihat/mesh/draco_codec.hpp"
 #include "chihat/v1/chihat.pb.h"
+#include "chihat/wire/final_mesh.hpp"
 #include "client_test_support.hpp"
 
 namespace chihat::client {
@@ -361,14 +364,15 @@ FakeServer::Script after_request(std::function<void(websocket::stream<tcp::socke
   };
 }
 
-StreamSnapshot run_against(const FakeServer& fake, std::size_t max_message = std::size_t{256} << 20) {
+StreamSnapshot run_against(const FakeServer& fake, std::size_t max_message = std::size_t{256} << 20,
+                           std::optional<int> final_mesh_bits = std::nullopt) {
   ClientOptions o;
   o.url = *parse_server_url(fake.url());
   o.max_message_bytes = max_message;
   o.reconnect_attempts = 3;  // protocol errors are not retried: the failure must say so at once
   StreamClient client(o);
   EXPECT_TRUE(client.request({.model_id = "m", .bands = {0, 4}, .encoding = BandEncoding::kFloat32, .selection = {},
-                              .max_bytes_per_second = 0}).ok());
+                              .max_bytes_per_second = 0, .tolerance = 0, .final_mesh_bits = final_mesh_bits}).ok());
   auto s = wait_done(client, 10s);
   client.stop();
   return s;
@@ -497,6 +501,71 @@ TEST(StreamClientHostileServer, OversizedMessage) {
 TEST(StreamClientHostileServer, NoSubprotocol) {
   FakeServer fake([](websocket::stream<tcp::socket>&) {}, false);
   expect_protocol_error(run_against(fake), "subprotocol chihat.v1");
+}
+
+// The unit cube (12 triangles, as good_info says) as a FinalMesh of stream `id`, lossless.
+v1::ServerMessage good_final_mesh(std::uint32_t id) {
+  const TriangleMesh cube = chihat::test::reference_mesh("unit-cube.off");
+  DracoCounts counts;
+  v1::ServerMessage msg;
+  wire::fill_final_mesh({*encode_draco(cube, {}, &counts), counts.vertices, counts.triangles, 0}, "m", "", id,
+                        *msg.mutable_final_mesh());
+  return msg;
+}
+
+void send_end(websocket::stream<tcp::socket>& ws, std::uint32_t id) {
+  v1::ServerMessage end;
+  end.mutable_end_of_stream()->set_stream_id(id);
+  end.mutable_end_of_stream()->set_bands_sent(5);
+  send(ws, end);
+}
+
+// A final mesh is checked like a band: asked for, once, after the last band, its counts and bits
+// the decoded mesh's and the request's, the whole model's triangle count; and one asked for must come.
+TEST(StreamClientHostileServer, FinalMeshIsCheckedBeforeUse) {
+  auto bands_then = [](std::function<void(websocket::stream<tcp::socket>&, std::uint32_t)> tail) {
+    return after_request([tail](websocket::stream<tcp::socket>& ws, std::uint32_t id) {
+      for (int b = 0; b <= 4; ++b) send(ws, good_band(id, b));
+      tail(ws, id);
+    });
+  };
+  FakeServer unasked(bands_then([](auto& ws, std::uint32_t id) { send(ws, good_final_mesh(id)); }));
+  expect_protocol_error(run_against(unasked), "did not ask for");
+  FakeServer missing(bands_then([](auto& ws, std::uint32_t id) { send_end(ws, id); }));
+  expect_protocol_error(run_against(missing, std::size_t{256} << 20, 0), "ended without the final mesh");
+  FakeServer early(after_request([](websocket::stream<tcp::socket>& ws, std::uint32_t id) {
+    send(ws, good_band(id, 0));
+    send(ws, good_final_mesh(id));
+  }));
+  expect_protocol_error(run_against(early, std::size_t{256} << 20, 0), "the final mesh before band 1");
+  FakeServer miscounted(bands_then([](auto& ws, std::uint32_t id) {
+    auto msg = good_final_mesh(id);
+    msg.mutable_final_mesh()->set_triangle_count(11);
+    send(ws, msg);
+  }));
+  expect_protocol_error(run_against(miscounted, std::size_t{256} << 20, 0), "triangle_count 11, decoded 12");
+  FakeServer garbage(bands_then([](auto& ws, std::uint32_t id) {
+    auto msg = good_final_mesh(id);
+    msg.mutable_final_mesh()->set_draco("not draco at all");
+    send(ws, msg);
+  }));
+  expect_protocol_error(run_against(garbage, std::size_t{256} << 20, 0), "final mesh: not a Draco triangle mesh");
+  FakeServer bits(bands_then([](auto& ws, std::uint32_t id) { send(ws, good_final_mesh(id)); }));
+  expect_protocol_error(run_against(bits, std::size_t{256} << 20, 14), "position_bits 0, requested 14");
+  FakeServer twice(bands_then([](auto& ws, std::uint32_t id) {
+    send(ws, good_final_mesh(id));
+    send(ws, good_final_mesh(id));
+  }));
+  expect_protocol_error(run_against(twice, std::size_t{256} << 20, 0), "a second final mesh");
+  FakeServer good(bands_then([](auto& ws, std::uint32_t id) {
+    send(ws, good_final_mesh(id));
+    send_end(ws, id);
+  }));
+  const auto s = run_against(good, std::size_t{256} << 20, 0);
+  EXPECT_EQ(s.state, StreamState::kComplete) << s.message;
+  ASSERT_TRUE(s.final_mesh.has_value());
+  EXPECT_EQ(s.final_mesh->triangles, 12u);
+  EXPECT_EQ(s.final_mesh->position_bits, 0);
 }
 
 TEST(StreamClientHostileServer, AValidStreamFromTheFakeCompletes) {
