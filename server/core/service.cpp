@@ -209,6 +209,15 @@ Result<FinalMeshPtr> Service::final_mesh(const Model& model, const ModelSource& 
     // A selection's final mesh is its own triangles, not the closed surface its bands come from.
     const TriangleMesh selected = source.triangles ? selected_triangles(*source.mesh, *source.triangles) : TriangleMesh{};
     const TriangleMesh& mesh = source.triangles ? selected : *source.mesh;
+    // Exact or an error: Draco would change the triangles around vertices that share a position.
+    if (position_bits == 0) {
+      if (const std::size_t shared = shared_positions(mesh); shared > 0) {
+        return make_error(ErrorCode::kInvalidMesh,
+                          "final mesh of model '" + model.id + "': " + std::to_string(shared) +
+                              " vertices share their position with another, which Draco cannot keep exactly; "
+                              "ask for quantized positions (final_mesh_position_bits 1..30)");
+      }
+    }
     DracoCounts counts;
     auto draco = encode_draco(mesh, {.position_bits = position_bits}, &counts);
     if (!draco) return draco.error();

@@ -2,7 +2,7 @@
 // untrusted bytes: what a client does with FinalMesh.draco. Seeds: the reference meshes encoded
 // lossless and at 14 bits (chihat_fuzz_seeds). Properties: decoding either refuses with a message
 // or returns a mesh within the limits whose triangles index its vertices; a decoded mesh with
-// finite coordinates and no degenerate triangle re-encodes losslessly and decodes to the same
+// finite coordinates, distinct vertex positions and no degenerate triangle re-encodes losslessly and decodes to the same
 // oriented triangles, coordinates bit for bit (encode_draco's promise).
 #include <algorithm>
 #include <cmath>
@@ -24,6 +24,7 @@ bool round_trip_applies(const TriangleMesh& mesh) {
   for (const Vec3& p : mesh.vertices) {
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) return false;
   }
+  if (shared_positions(mesh) > 0) return false;  // encode_draco's precondition for lossless
   return std::none_of(mesh.triangles.begin(), mesh.triangles.end(),
                       [](const Triangle& t) { return t[0] == t[1] || t[1] == t[2] || t[0] == t[2]; });
 }

@@ -7,14 +7,36 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <span>
 #include <string>
 
 #include "chihat/bands/band_codec.hpp"
 #include "chihat/bands/bands.hpp"
+#include "chihat/mesh/draco_codec.hpp"
 #include "chihat/mesh/selection.hpp"
 
 namespace chihat {
 namespace {
+
+// fuzz_draco: a Draco mesh whose position attribute claims data type bool; converting its values
+// to double loaded a bool of value 8 (undefined behaviour). Minimized input, 130 bytes.
+TEST(FuzzRegression, DracoPositionsOfANonFloatTypeAreRefused) {
+  const std::string bytes(
+      "\x44\x52\x41\x43\x4f\x02\x02\x01\x01\x00\x00\x00\x1c\x34\x00\x33"
+      "\x05\x00\x0d\x7f\xf4\xdd\xa3\x52\x85\xa7\xa0\xbc\x59\x29\xa5\x05"
+      "\x01\x01\x10\x01\xff\x00\x00\x01\x00\x0b\x03\x00\x00\x00\x00\x00"
+      "\x08\x00\x00\x40\x00\x00\x00\x00\x00\x00\xf0\x3f\x00\xbf\xca\x17"
+      "\x3d\x2d\x2f\xdc\xe2\xbf\xbc\xb4\xea\x08\x46\x9e\xd5\xbf\xe0\xad"
+      "\xce\x31\xa4\x16\xc8\xbf\x1c\xfc\x00\x00\x00\x00\x00\x00\x00\xd5"
+      "\x3f\x00\x54\x11\x4d\x38\xbc\x00\xd0\x3f\xf6\x43\x00\x00\x00\x05"
+      "\xcd\x3f\x70\x95\xb9\xcd\x00\x00\x00\x00\x00\x00\x5a\x00\x00\x00"
+      "\x00\x00",
+      130);
+  auto mesh = decode_draco(std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()), "finding");
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_EQ(mesh.error().code, ErrorCode::kParse);
+  EXPECT_NE(mesh.error().message.find("finding: Draco positions of data type"), std::string::npos) << mesh.error().message;
+}
 
 // fuzz_band_decode / fuzz_server_message: a quantized16 payload whose scale is near DBL_MAX
 // decoded q = 32767 to inf (q * s overflows before the division).

@@ -5,8 +5,10 @@
 #include <draco/compression/encode.h>
 #include <draco/mesh/mesh.h>
 
+#include <algorithm>
 #include <array>
 #include <memory>
+#include <vector>
 
 namespace chihat {
 
@@ -64,6 +66,14 @@ Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& o
   return std::string(buffer.data(), buffer.size());
 }
 
+std::size_t shared_positions(const TriangleMesh& mesh) {
+  std::vector<std::array<double, 3>> points;
+  points.reserve(mesh.vertices.size());
+  for (const Vec3& p : mesh.vertices) points.push_back({p.x, p.y, p.z});
+  std::sort(points.begin(), points.end());
+  return static_cast<std::size_t>(points.end() - std::unique(points.begin(), points.end()));
+}
+
 Result<TriangleMesh> decode_draco(std::span<const std::uint8_t> bytes, std::string_view name,
                                   const MeshLimits& limits) {
   const std::string where(name);
@@ -91,6 +101,13 @@ Result<TriangleMesh> decode_draco(std::span<const std::uint8_t> bytes, std::stri
   const draco::PointAttribute* position = in->GetNamedAttribute(draco::GeometryAttribute::POSITION);
   if (position == nullptr || position->num_components() != 3) {
     return make_error(ErrorCode::kParse, where + ": Draco mesh without 3-component positions");
+  }
+  // encode_draco writes float32 or float64 only; converting other types reads raw bytes as that
+  // type (a bool of value 8 is undefined behaviour: fuzz_draco).
+  if (position->data_type() != draco::DT_FLOAT32 && position->data_type() != draco::DT_FLOAT64) {
+    return make_error(ErrorCode::kParse, where + ": Draco positions of data type " +
+                                             std::to_string(static_cast<int>(position->data_type())) +
+                                             ", expected float32 or float64");
   }
   TriangleMesh mesh;
   mesh.vertices.resize(in->num_points());

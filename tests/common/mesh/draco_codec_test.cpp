@@ -60,6 +60,17 @@ TEST(DracoCodec, CountsAreTheDecodedMeshsForAnOpenPiece) {
   }
 }
 
+// fuzz_draco: a decoded mesh with vertices at one position did not round-trip losslessly (Draco
+// builds its connectivity from positions); shared_positions counts what breaks the promise.
+TEST(DracoCodec, SharedPositionsAreCounted) {
+  TriangleMesh mesh = test::reference_mesh("unit-cube.off");
+  EXPECT_EQ(shared_positions(mesh), 0u);
+  mesh.vertices.push_back(mesh.vertices[3]);
+  mesh.vertices.push_back(mesh.vertices[3]);
+  mesh.vertices.push_back(mesh.vertices[5]);
+  EXPECT_EQ(shared_positions(mesh), 3u);
+}
+
 TEST(DracoCodec, QuantizedPositionsStayWithinTheirBound) {
   const TriangleMesh mesh = test::reference_mesh("knight-1k.ply");
   const Vec3 extent = bounding_box(mesh).extent();

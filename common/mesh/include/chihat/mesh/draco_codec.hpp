@@ -6,7 +6,9 @@
 // the decoded mesh has the same vertex coordinates and the same oriented triangles, with vertices
 // and triangles in Draco's own order) or quantized to `position_bits` bits per coordinate over the
 // mesh's bounding box (float32 attribute; error ≤ box extent / 2^bits per coordinate). Connectivity
-// is Edgebreaker, which keeps each triangle's orientation.
+// is Edgebreaker, which keeps each triangle's orientation. Lossless holds for meshes whose vertices
+// have distinct positions: Draco builds the connectivity from positions, and vertices at one point
+// change the triangles around them (found by fuzz_draco; count them with shared_positions).
 // Units: those of the mesh. Ownership: results are owned by the caller. Thread safety: free
 // functions without shared state. Complexity: O(V + T) both ways.
 
@@ -38,6 +40,10 @@ struct DracoCounts {
 // `counts`, when given, receives the decoded mesh's counts.
 Result<std::string> encode_draco(const TriangleMesh& mesh, const DracoOptions& options = {},
                                  DracoCounts* counts = nullptr);
+
+// Vertices whose position equals an earlier vertex's (bit for bit): 0 is the precondition of a
+// lossless round trip above. O(V log V).
+std::size_t shared_positions(const TriangleMesh& mesh);
 
 // Decodes bytes that claim to be a Draco mesh; kParse naming `name` for anything else, for
 // counts over `limits` and for indices out of range. The bytes are untrusted.
