@@ -23,6 +23,8 @@ chihat_bench_program(recon_bench SOURCES recon_bench.cpp LINK chihat::common)
 # their Band-message framing) against Draco and meshoptimizer + Draco (docs/PERFORMANCE.md).
 chihat_bench_program(bytes_quality SOURCES bytes_quality.cpp
                      LINK chihat::common chihat::wire meshoptimizer::meshoptimizer)
+# The final mesh's Draco bytes and encode/decode times against binary PLY (docs/server.md).
+chihat_bench_program(final_mesh_bench SOURCES final_mesh_bench.cpp LINK chihat::common)
 
 # The figures of docs/reconstruction.md (docs/make_figures.sh); PNG through stb_image_write, as
 # the viewer writes its screenshots.
