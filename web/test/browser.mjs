@@ -185,6 +185,21 @@ test('final=1: the exact mesh arrives after the last band (Draco, three.js DRACO
   await page.close();
 });
 
+test('?tolerance= asks for looser full-spectrum bands; a value out of the server\'s bounds shows its error', async () => {
+  const page = await newPage();
+  await page.goto(`${base}/view/bob-11k?band=6&tolerance=1e-8`);
+  const s = await waitForBand(page, 6);
+  assert.equal(s.error, '');
+  const requests = await page.evaluate(() => window.chihatViewer.requests());
+  assert.equal(requests[0].tolerance, 1e-8, JSON.stringify(requests[0]));
+  await page.close();
+  const refused = await newPage();
+  await refused.goto(`${base}/view/bob-11k?band=6&tolerance=1e-2`);
+  await refused.waitForFunction(() => window.chihatViewer?.status()?.error, null, { timeout: 60000, polling: 100 });
+  assert.match((await status(refused)).error, /tolerance/i);
+  await refused.close();
+});
+
 test('raising the band while the stream is open extends it (UpdateStreamRange)', async () => {
   // 16 KiB/s per stream: bands 0..12 of spot-6k (36 KB of float32) take about 2 s, time enough
   // to raise the band before the stream ends, on a loaded machine too.
