@@ -8,6 +8,7 @@ chihat_core_library(base
   src/sha1.cpp
   src/atomic_file.cpp
   src/hmac.cpp
+  src/regular_file.cpp
   PUBLIC Threads::Threads Boost::headers
   PRIVATE OpenSSL::Crypto
 )

@@ -11,6 +11,7 @@
 
 #include "chihat/base/atomic_file.hpp"
 #include "chihat/base/byte_io.hpp"
+#include "chihat/base/regular_file.hpp"
 #include "chihat/bands/bands.hpp"
 #include "chihat/mesh/content_hash.hpp"
 
@@ -245,35 +246,19 @@ Result<bool> save_bands(const ModelBands& bands, const std::filesystem::path& pa
 
 Result<ModelBands> load_bands(const std::filesystem::path& path) {
   const std::string name = path.string();
-  // O_NONBLOCK and fstat, not a stat then an open: a FIFO (or device) under the file's name must
-  // neither block the reader waiting for a writer nor be read; the check is on what was opened.
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) return make_error(ErrorCode::kIo, name + ": cannot open: " + std::strerror(errno));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat st {};
-  if (::fstat(fd, &st) != 0) return make_error(ErrorCode::kIo, name + ": cannot read: " + std::strerror(errno));
-  if (!S_ISREG(st.st_mode)) return make_error(ErrorCode::kIo, name + ": not a regular file");
-  const auto size = static_cast<std::uint64_t>(st.st_size);
   // The largest valid file: every band up to kMaxSupportedBand in float64 with the longest key
   // and a MAC.
   static const std::size_t largest =
       band_file_size(BandEncoding::kFloat64, kMaxBandFileKeyBytes, 0, kMaxSupportedBand + 1, true);
-  if (size > largest) {
+  // A FIFO (or device) under the file's name is neither waited on nor read (read_regular_file).
+  auto bytes = read_regular_file(path, name, [&](std::uint64_t size, unsigned) -> std::optional<Error> {
+    if (size <= largest) return std::nullopt;
     return make_error(ErrorCode::kLimit, name + ": " + std::to_string(size) + " bytes, larger than any band file (" +
                                              std::to_string(largest) + ")");
-  }
-  std::string bytes(static_cast<std::size_t>(size), '\0');
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::read(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return make_error(ErrorCode::kIo, name + ": read error");
-    done += static_cast<std::size_t>(n);
-  }
-  return decode_band_file(bytes, name);
+  });
+  if (!bytes) return bytes.error();
+  return decode_band_file(*bytes, name);
+
 }
 
 }  // namespace chihat

@@ -1,8 +1,6 @@
 #include "chihat/base/hmac.hpp"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
+#include "chihat/base/regular_file.hpp"
 
 #include <openssl/crypto.h>
 #include <openssl/evp.h>
@@ -48,38 +46,25 @@ bool equal_in_constant_time(std::span<const std::uint8_t> a, std::span<const std
 
 Result<SecretKey> read_secret_key_file(const std::filesystem::path& path, std::string_view what) {
   const std::string name = std::string(what) + " " + path.string();
-  // O_NONBLOCK: a FIFO under the name must not block start-up; it is refused as not regular.
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) return make_error(ErrorCode::kIo, name + ": cannot open: " + std::strerror(errno));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat st {};
-  if (::fstat(fd, &st) != 0) return make_error(ErrorCode::kIo, name + ": cannot read: " + std::strerror(errno));
-  if (!S_ISREG(st.st_mode)) return make_error(ErrorCode::kIo, name + ": not a regular file");
-  if ((st.st_mode & 077) != 0) {
-    char mode[8];
-    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
-    return make_error(ErrorCode::kInvalidArgument, name + ": mode " + mode +
-                                                       ": readable or writable by group or others; a secret must be "
-                                                       "the owner's alone (chmod 600 " + path.string() + ")");
-  }
-  const auto size = static_cast<std::uint64_t>(st.st_size);
-  if (size > kMaxSecretKeyBytes) {
-    return make_error(ErrorCode::kInvalidArgument, name + ": " + std::to_string(size) + " bytes, at most " +
-                                                       std::to_string(kMaxSecretKeyBytes));
-  }
-  std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::read(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) return make_error(ErrorCode::kIo, name + ": cannot read: " + std::strerror(errno));
-    if (n == 0) break;
-    done += static_cast<std::size_t>(n);
-  }
-  bytes.resize(done);
+  // A FIFO under the name must not block start-up: read_regular_file refuses it as not regular.
+  auto read = read_regular_file(path, name, [&](std::uint64_t size, unsigned mode) -> std::optional<Error> {
+    if ((mode & 077) != 0) {
+      char text[16];
+      std::snprintf(text, sizeof text, "%04o", mode & 07777u);
+      return make_error(ErrorCode::kInvalidArgument, name + ": mode " + text +
+                                                         ": readable or writable by group or others; a secret must be "
+                                                         "the owner's alone (chmod 600 " + path.string() + ")");
+    }
+    if (size > kMaxSecretKeyBytes) {
+      return make_error(ErrorCode::kInvalidArgument, name + ": " + std::to_string(size) + " bytes, at most " +
+                                                         std::to_string(kMaxSecretKeyBytes));
+    }
+    return std::nullopt;
+  });
+  if (!read) return read.error();
+  std::vector<std::uint8_t> bytes(read->begin(), read->end());
+  OPENSSL_cleanse(read->data(), read->size());
+  const std::size_t done = bytes.size();
   SecretKey key(std::move(bytes));
   if (done < kMinSecretKeyBytes) {
     return make_error(ErrorCode::kInvalidArgument,
