@@ -99,6 +99,14 @@ std::string stream_final_mesh_text(std::optional<int> bits) {
   return *bits == 0 ? " + final mesh (lossless)" : " + final mesh (" + std::to_string(*bits) + " bits)";
 }
 
+// The log's note of a looser fill tolerance (0, the server's own, says nothing).
+std::string stream_tolerance_text(double tolerance) {
+  if (!(tolerance > 0)) return {};
+  char text[48];
+  std::snprintf(text, sizeof text, " tolerance %.3g", tolerance);
+  return text;
+}
+
 double seconds_between(StreamProtocol::Clock::time_point from, StreamProtocol::Clock::time_point to) {
   return std::chrono::duration<double>(to - from).count();
 }
@@ -247,7 +255,7 @@ void StreamProtocol::open_stream(const v1::StreamRequest& request, StreamActions
   log(LogLevel::kInfo, peer_ + " stream " + std::to_string(id) + " open: model " + model->id + " bands " +
                            std::to_string(request.first_band()) + ".." + std::to_string(request.last_band()) + " " +
                            to_string(*encoding) + (request.has_selection() ? " (selection)" : "") +
-                           (stream_final_mesh_text(*final_mesh)));
+                           (stream_final_mesh_text(*final_mesh)) + stream_tolerance_text(*tolerance));
   v1::ServerMessage info;
   fill_model_info(*model, limits.max_band, *info.mutable_model_info());
   send(serialized(info), true, out);
