@@ -313,7 +313,8 @@ void follow_shared_catalog(Service& service, RedisStore& store, const ServerFlag
   mesh_limits.max_triangles = f.limits.max_triangles_per_model;
   mesh_limits.max_vertices = 3 * f.limits.max_triangles_per_model;
   const bool read = store.follow(service.catalog(), service.cache(), mesh_limits, f.limits.max_band,
-                                 [&service](ModelPtr model) { service.precompute(std::move(model)); });
+                                 [&service](ModelPtr model) { service.precompute(std::move(model)); },
+                                 [&service](ModelPtr gone) { service.forget_engines_of(gone); });
   if (read) {
     spdlog::info("shared store {}: catalog read ({} model(s) now), bands shared, writes durable there",
                  store.endpoint().describe(), service.catalog().size());

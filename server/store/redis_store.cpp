@@ -157,12 +157,13 @@ SharedStoreStatus RedisStore::status() const {
 }
 
 bool RedisStore::follow(ModelCatalog& catalog, CoefficientCache& cache, const MeshLimits& limits, int max_band,
-                        std::function<void(ModelPtr)> on_model) {
+                        std::function<void(ModelPtr)> on_model, std::function<void(ModelPtr)> on_gone) {
   catalog_ = &catalog;
   cache_ = &cache;
   limits_ = limits;
   max_band_ = max_band;
   on_model_ = std::move(on_model);
+  on_gone_ = std::move(on_gone);
   const bool ok = sync_once();
   thread_ = std::thread([this] {
     std::unique_lock lock(stop_mutex_);
@@ -204,8 +205,13 @@ bool RedisStore::sync_once() {
     if (entry <= catalog_->revision(id)) continue;
     if (auto it = refused_.find(id); it != refused_.end() && it->second == entry) continue;
     const std::string digest = value.substr(space + 1);
+    // The model this entry deletes or replaces, if any, for on_gone once the entry is applied.
+    const ModelPtr before = catalog_->find(id);
     if (digest == "-") {
-      if (catalog_->apply(id, nullptr, entry)) applied_.fetch_add(1);
+      if (catalog_->apply(id, nullptr, entry)) {
+        applied_.fetch_add(1);
+        if (before && on_gone_) on_gone_(before);
+      }
       continue;
     }
     auto refuse = [&](const std::string& why) {
@@ -240,6 +246,7 @@ bool RedisStore::sync_once() {
     }
     if (catalog_->apply(id, *model, entry)) {
       applied_.fetch_add(1);
+      if (before && on_gone_) on_gone_(before);
       if (on_model_) on_model_(*model);
     }
   }

@@ -69,9 +69,10 @@ class RedisStore final : public CatalogBackend, public SharedBandStore {
 
   // Follows the shared catalog into `catalog`: one round now (false when Redis could not be
   // read: the thread catches up later), then one every poll_interval on a thread of its own.
-  // Models are built with `cache` within `limits`; `on_model` gets each one applied.
+  // Models are built with `cache` within `limits`; `on_model` gets each one applied, `on_gone`
+  // each model an applied entry deleted or replaced (to release what was prepared for it).
   bool follow(ModelCatalog& catalog, CoefficientCache& cache, const MeshLimits& limits, int max_band,
-              std::function<void(ModelPtr)> on_model);
+              std::function<void(ModelPtr)> on_model, std::function<void(ModelPtr)> on_gone = {});
   void stop();
 
   // "" when Redis answers PING, else why not.
@@ -97,7 +98,7 @@ class RedisStore final : public CatalogBackend, public SharedBandStore {
   CoefficientCache* cache_ = nullptr;
   MeshLimits limits_;
   int max_band_ = 0;
-  std::function<void(ModelPtr)> on_model_;
+  std::function<void(ModelPtr)> on_model_, on_gone_;
   long long seen_revision_ = -1;
   std::map<std::string, std::uint64_t> refused_;  // id -> revision of a record logged as damaged
 

@@ -245,6 +245,22 @@ TEST_F(Replicas, CatalogChangesReachTheOtherReplicaWithinASecondAndSurviveSigkil
   EXPECT_EQ(http_request(c->port(), http::verb::get, "/v1/models/knight-1k").status(), 404u);
 }
 
+// A delete made on one replica reaches the other through the shared catalog, which then releases
+// the engines it had prepared for that model (BandPlanner::forget), as for a local delete.
+TEST_F(Replicas, AModelDeletedOnAnotherReplicaReleasesItsEngines) {
+  auto a = replica("a");
+  auto b = replica("b");
+  ASSERT_EQ(http_request(b->port(), http::verb::get, "/v1/models/knight-1k/bands?from=0&to=6").status(), 200u);
+  const double prepared = metric(b->port(), "chihat_planner_prepared_models");
+  ASSERT_GE(prepared, 1.0) << "B computed knight-1k's bands on a prepared engine";
+  const double forgotten = metric(b->port(), "chihat_planner_forgotten_models_total");
+  ASSERT_EQ(write(a->port(), http::verb::delete_, "/v1/models/knight-1k").status(), 204u);
+  EXPECT_TRUE(within(2000ms, [&] {
+    return metric(b->port(), "chihat_planner_forgotten_models_total") > forgotten;
+  })) << "B kept the engines of a model deleted on A";
+  EXPECT_LT(metric(b->port(), "chihat_planner_prepared_models"), prepared);
+}
+
 TEST_F(Replicas, TwoWritesOfOneIdAtOnceOneWinsTheOtherGets409) {
   auto a = replica("a");
   auto b = replica("b");
