@@ -101,6 +101,8 @@ void App::update_lod() {
     if (shown_ != final_lod_) {
       lod_gpu_->upload(*final_lod_);
       shown_ = final_lod_;
+      // A small selection's final mesh may come before any of its levels: it is what the view shows.
+      if (opt_.tour > 0) tour_level_shown();
     }
     return;
   }

@@ -3,7 +3,8 @@
 // kHoldSeconds, long enough for the view to settle (settle_seconds_) and, in frustum mode, for
 // the new view's stream to be requested and its levels to arrive — while the main loop draws
 // continuously. Every frame's time is kept, and per stream the time from its request to its first
-// level on screen. At the end one summary line goes to stdout.
+// level on screen (a reconstructed level or the final mesh, whichever the view shows first). At the
+// end one summary line goes to stdout.
 
 #include <algorithm>
 #include <cstdio>
