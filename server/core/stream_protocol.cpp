@@ -107,6 +107,15 @@ std::string stream_tolerance_text(double tolerance) {
   return text;
 }
 
+// A stream's rate: the next message may leave once `bytes` are paid for at `bytes_per_second`
+// (0: no limit) after the later of now and the previous message's time.
+void pace(StreamProtocol::Clock::time_point& next_send, std::uint64_t bytes_per_second, std::size_t bytes,
+          StreamProtocol::Clock::time_point now) {
+  if (bytes_per_second == 0) return;
+  const auto cost = std::chrono::duration<double>(static_cast<double>(bytes) / static_cast<double>(bytes_per_second));
+  next_send = std::max(next_send, now) + std::chrono::duration_cast<StreamProtocol::Clock::duration>(cost);
+}
+
 double seconds_between(StreamProtocol::Clock::time_point from, StreamProtocol::Clock::time_point to) {
   return std::chrono::duration<double>(to - from).count();
 }
@@ -384,11 +393,7 @@ StreamActions StreamProtocol::band_computed(const BandJob& job, Result<BandReady
     // range, and goes after the new last band.
     stream.final_message = std::move(ready->message);
     stream.final_bytes = ready->payload_bytes;
-    if (stream.bytes_per_second > 0) {
-      const auto cost = std::chrono::duration<double>(static_cast<double>(ready->payload_bytes) /
-                                                      static_cast<double>(stream.bytes_per_second));
-      stream.next_send = std::max(stream.next_send, now) + std::chrono::duration_cast<Clock::duration>(cost);
-    }
+    pace(stream.next_send, stream.bytes_per_second, ready->payload_bytes, now);
     schedule(id, out);
     return out;
   }
@@ -408,11 +413,7 @@ StreamActions StreamProtocol::band_computed(const BandJob& job, Result<BandReady
   ++stream.bands_sent;
   stream.payload_bytes += ready->payload_bytes;
   ++stream.next_band;
-  if (stream.bytes_per_second > 0) {
-    const auto spacing = std::chrono::duration<double>(static_cast<double>(ready->payload_bytes) /
-                                                       static_cast<double>(stream.bytes_per_second));
-    stream.next_send = std::max(stream.next_send, now) + std::chrono::duration_cast<Clock::duration>(spacing);
-  }
+  pace(stream.next_send, stream.bytes_per_second, ready->payload_bytes, now);
   send(std::move(ready->message), false, out);
   if (stream.next_band > stream.last_band && !stream.final_mesh) {
     finish_stream(id, false, out);
