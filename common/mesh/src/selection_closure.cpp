@@ -1,6 +1,5 @@
 // selected_triangles and close_selection (selection.hpp): a selection's triangles alone, and
-// plus the cone triangles over its
-// boundary. Why it works: the fan of S from p is Σ_{t∈S} tet(p, t); the side faces of two
+// those plus the cone triangles over its boundary. Why the closure works: the fan of S from p is Σ_{t∈S} tet(p, t); the side faces of two
 // tetrahedra over a shared edge cancel, so the fan's boundary surface is S plus (p, b, a) for each
 // boundary edge a→b, a closed chain to which the divergence theorem applies.
 #include <algorithm>
